@@ -1,0 +1,37 @@
+use crate::math::Real;
+
+/// How many implicit-Euler substeps make up one video frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Substeps {
+    /// Always this many (≥ 1).
+    Fixed(u32),
+    /// Start at one step per frame and halve the step where it fails its accuracy checks
+    /// (excess strain change, unconverged solve), down to `1/max` of a frame.
+    Adaptive { max: u32 },
+}
+
+/// Integrator settings. Plain data with defaults that suit 20×20 to 80×80 grids at 25 fps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimParams {
+    /// Substeps per frame. Default fixed 4: more is more accurate and proportionally slower.
+    pub substeps: Substeps,
+    /// Relative residual at which the conjugate-gradient solve stops. Default 1e-5; larger is
+    /// faster and less accurate.
+    pub cg_tolerance: Real,
+    /// Cap on conjugate-gradient iterations per solve. Default 200.
+    pub cg_max_iterations: u32,
+    /// Largest spring strain (|l/L − 1|) still considered sane; beyond it the simulation is
+    /// reported as diverged. Default 4.
+    pub max_strain: Real,
+}
+
+impl Default for SimParams {
+    fn default() -> Self {
+        SimParams {
+            substeps: Substeps::Fixed(4),
+            cg_tolerance: 1e-5,
+            cg_max_iterations: 200,
+            max_strain: 4.0,
+        }
+    }
+}

@@ -1,0 +1,18 @@
+//! `clothfit-cloth`: the pure core of clothfit.
+//!
+//! - [`model`]: fabric parameters ([`model::Fabric`]) and the particle grid ([`model::ClothGrid`]).
+//! - [`dynamics`]: the implicit mass-spring simulator.
+//! - [`camera`]: calibrated OpenCV pinhole cameras.
+//! - [`raster`]: bit-packed silhouettes, rasterisation, XOR/IoU scores.
+//! - [`scene`]: the validated scene description and its typed errors.
+//! - [`io`]: the only module that touches the filesystem (scene directories, PNG, OBJ).
+//!
+//! Everything here is deterministic and synchronous.
+
+pub mod camera;
+pub mod dynamics;
+pub mod io;
+pub mod math;
+pub mod model;
+pub mod raster;
+pub mod scene;

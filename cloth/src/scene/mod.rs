@@ -1,0 +1,1 @@
+//! Scene description (`scene.toml`), its validation and typed errors.
