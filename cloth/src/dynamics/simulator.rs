@@ -1,0 +1,549 @@
+use crate::math::{Real, Vec3};
+use crate::model::{ClothGrid, Fabric};
+
+use super::error::{Divergence, SimError};
+use super::params::{SimParams, Substeps};
+use super::springs::SpringSet;
+use super::state::ClothState;
+use super::system::{CgScratch, Constraint, ImplicitSystem};
+
+/// Particles faster than this are taken as a sign of runaway energy, m/s.
+const MAX_SPEED: Real = 1.0e3;
+/// A particle at or below this height rests on the ground, m.
+const CONTACT_HEIGHT: Real = 1.0e-9;
+/// Adaptive stepping halves a step whose largest strain grows by more than this.
+const ADAPTIVE_STRAIN_GROWTH: Real = 0.05;
+/// How often one step may release contacts that pull the cloth down and solve again. One:
+/// a contact that turns adhesive during a step is released by the next step's force test,
+/// which costs a step's delay instead of a second solve.
+const MAX_CONTACT_PASSES: usize = 1;
+
+/// Counters of the work done, for benchmarks and tuning.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SimCounters {
+    /// Implicit-Euler steps taken (including retried ones).
+    pub steps: u64,
+    /// Linear solves (more than one per step when contacts are released).
+    pub solves: u64,
+    /// Conjugate-gradient iterations over all solves.
+    pub cg_iterations: u64,
+    /// Solves that stopped at the iteration cap.
+    pub unconverged: u64,
+}
+
+/// A mass-spring cloth integrated with implicit Euler (Baraff & Witkin 1998): one linearised
+/// Newton step per substep, solved by Jacobi-preconditioned conjugate gradients in which
+/// driven points and ground contacts are exact constraints (filtered CG).
+///
+/// ```
+/// use clothfit_cloth::dynamics::{SimParams, Simulator};
+/// use clothfit_cloth::math::Vec3;
+/// use clothfit_cloth::model::{ClothGrid, Fabric};
+///
+/// let grid = ClothGrid::new(10, 10, 1.0, 1.0);
+/// let driven = [grid.index(0, 0)];
+/// let mut sim = Simulator::new(&grid, &Fabric::default(), &SimParams::default(),
+///                              Vec3::new(0.0, -9.81, 0.0), &driven);
+/// // Lift the corner 20 cm in one frame at 25 fps.
+/// sim.advance_frame(0.04, &[Vec3::new(0.0, 0.2, 0.0)]).unwrap();
+/// assert!((sim.state().positions[0].y - 0.2).abs() < 1e-12);
+/// ```
+#[derive(Clone, Debug)]
+pub struct Simulator {
+    params: SimParams,
+    fabric: Fabric,
+    gravity: Vec3,
+    grid: ClothGrid,
+    springs: SpringSet,
+    mass: Vec<Real>,
+    area: Vec<Real>,
+    driven: Vec<usize>,
+    state: ClothState,
+    counters: SimCounters,
+    scratch: Scratch,
+}
+
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    system: ImplicitSystem,
+    cg: CgScratch,
+    force: Vec<Vec3>,
+    rhs: Vec<Vec3>,
+    dv: Vec<Vec3>,
+    a_dv: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    /// States to come back to when an adaptive step is split, one per depth.
+    snapshots: Vec<ClothState>,
+}
+
+impl Simulator {
+    /// A simulator for `grid` made of `fabric`, starting flat and at rest in the default pose,
+    /// with the particles at indices `driven` following prescribed targets.
+    pub fn new(
+        grid: &ClothGrid,
+        fabric: &Fabric,
+        params: &SimParams,
+        gravity: Vec3,
+        driven: &[usize],
+    ) -> Simulator {
+        let area = grid.particle_areas();
+        let mass = area.iter().map(|a| a * fabric.density).collect();
+        let state = ClothState::at_rest(grid.flat_positions(&Default::default()));
+        let springs = SpringSet::new(grid, fabric);
+        let scratch = Scratch::default();
+        Simulator {
+            params: *params,
+            fabric: *fabric,
+            gravity,
+            grid: grid.clone(),
+            springs,
+            mass,
+            area,
+            driven: driven.to_vec(),
+            state,
+            counters: SimCounters::default(),
+            scratch,
+        }
+    }
+
+    /// The current state.
+    pub fn state(&self) -> &ClothState {
+        &self.state
+    }
+
+    /// Continues from `state` (which must belong to this grid).
+    pub fn set_state(&mut self, state: &ClothState) {
+        assert_eq!(
+            state.positions.len(),
+            self.grid.len(),
+            "state of another grid"
+        );
+        self.state.copy_from(state);
+    }
+
+    /// The grid being simulated.
+    pub fn grid(&self) -> &ClothGrid {
+        &self.grid
+    }
+
+    /// The fabric being simulated.
+    pub fn fabric(&self) -> &Fabric {
+        &self.fabric
+    }
+
+    /// The driven particles' indices, in target order.
+    pub fn driven(&self) -> &[usize] {
+        &self.driven
+    }
+
+    /// Work counters since construction.
+    pub fn counters(&self) -> SimCounters {
+        self.counters
+    }
+
+    /// Kinetic plus elastic plus gravitational energy, J.
+    pub fn energy(&self) -> Real {
+        let x = &self.state.positions;
+        let kinetic: Real = self
+            .state
+            .velocities
+            .iter()
+            .zip(&self.mass)
+            .map(|(v, m)| 0.5 * m * v.norm_squared())
+            .sum();
+        let gravity: Real = x
+            .iter()
+            .zip(&self.mass)
+            .map(|(p, m)| -m * self.gravity.dot(p))
+            .sum();
+        kinetic + gravity + self.springs.energy(x)
+    }
+
+    /// Advances one video frame of `frame_dt` seconds. Driven points move linearly from where
+    /// they are to `targets` (one per driven particle, in order) over the frame.
+    pub fn advance_frame(&mut self, frame_dt: Real, targets: &[Vec3]) -> Result<(), SimError> {
+        if targets.len() != self.driven.len() {
+            return Err(SimError::TargetCount {
+                expected: self.driven.len(),
+                got: targets.len(),
+            });
+        }
+        if let Some(index) = targets
+            .iter()
+            .position(|t| !t.iter().all(|v| v.is_finite()))
+        {
+            return Err(SimError::NonFiniteTarget { index });
+        }
+        let start: Vec<Vec3> = self
+            .driven
+            .iter()
+            .map(|&i| self.state.positions[i])
+            .collect();
+        let path = DrivenPath {
+            start: &start,
+            end: targets,
+        };
+        match self.params.substeps {
+            Substeps::Fixed(n) => {
+                let n = n.max(1);
+                for k in 0..n {
+                    let (s0, s1) = (k as Real / n as Real, (k + 1) as Real / n as Real);
+                    self.step(frame_dt * (s1 - s0), &path, s1)?;
+                }
+                Ok(())
+            }
+            Substeps::Adaptive { max } => {
+                let depth = (max.max(1) as Real).log2().floor() as u32;
+                self.advance_adaptive(frame_dt, &path, 0.0, 1.0, depth)
+            }
+        }
+    }
+
+    /// Integrates the part `[s0, s1]` of a frame in one step, or, when that step fails its
+    /// checks and `depth` allows, in two halves.
+    fn advance_adaptive(
+        &mut self,
+        frame_dt: Real,
+        path: &DrivenPath,
+        s0: Real,
+        s1: Real,
+        depth: u32,
+    ) -> Result<(), SimError> {
+        if depth == 0 {
+            return self.step(frame_dt * (s1 - s0), path, s1).map(|_| ());
+        }
+        let level = depth as usize;
+        if self.scratch.snapshots.len() <= level {
+            self.scratch.snapshots.resize(level + 1, self.state.clone());
+        }
+        self.scratch.snapshots[level].copy_from(&self.state);
+        let strain_before = self.springs.max_structural_strain(&self.state.positions);
+        let accepted = match self.step(frame_dt * (s1 - s0), path, s1) {
+            Ok(converged) => {
+                let strain = self.springs.max_structural_strain(&self.state.positions);
+                converged && strain - strain_before <= ADAPTIVE_STRAIN_GROWTH
+            }
+            Err(_) => false,
+        };
+        if accepted {
+            return Ok(());
+        }
+        self.state.copy_from(&self.scratch.snapshots[level]);
+        let mid = 0.5 * (s0 + s1);
+        self.advance_adaptive(frame_dt, path, s0, mid, depth - 1)?;
+        self.advance_adaptive(frame_dt, path, mid, s1, depth - 1)
+    }
+
+    /// One implicit-Euler step of `h` seconds that brings the driven points to `path.at(s_end)`.
+    /// Returns whether every linear solve converged.
+    fn step(&mut self, h: Real, path: &DrivenPath, s_end: Real) -> Result<bool, SimError> {
+        self.counters.steps += 1;
+        self.linearise(h);
+        self.right_hand_side(h);
+        self.constrain(h, path, s_end);
+        let converged = self.solve_with_contacts();
+        self.apply_friction();
+        self.integrate(h);
+        self.check()?;
+        Ok(converged)
+    }
+
+    /// Forces at the step's start and the linearised system around it.
+    fn linearise(&mut self, h: Real) {
+        let n = self.grid.len();
+        let Scratch {
+            system,
+            force,
+            normals,
+            ..
+        } = &mut self.scratch;
+        let (x, v) = (&self.state.positions, &self.state.velocities);
+        let damping = self.fabric.damping;
+        force.clear();
+        force.extend(
+            self.mass
+                .iter()
+                .zip(v)
+                .map(|(&m, vi)| (self.gravity - vi * damping) * m),
+        );
+        system.diag.clear();
+        system
+            .diag
+            .extend(self.mass.iter().map(|&m| m * (1.0 + h * damping)));
+        system.drag.clear();
+        if self.fabric.drag > 0.0 {
+            compute_normals(&self.grid, x, normals);
+            for i in 0..n {
+                let c = self.fabric.drag * self.area[i];
+                let nrm = normals[i];
+                force[i] -= nrm * (c * nrm.dot(&v[i]));
+                system.drag.push((h * c, nrm));
+            }
+        }
+        let h2 = h * h;
+        system.spring.clear();
+        for ((&[a, b], &l0), &k) in self
+            .springs
+            .pairs
+            .iter()
+            .zip(&self.springs.rest)
+            .zip(&self.springs.stiffness)
+        {
+            let (a, b) = (a as usize, b as usize);
+            let delta = x[a] - x[b];
+            let l = delta.norm();
+            let d = if l > 0.0 { delta / l } else { Vec3::zeros() };
+            let f = d * (k * (l - l0));
+            force[a] -= f;
+            force[b] += f;
+            // Dropping the transverse term of compressed springs keeps A positive definite.
+            let transverse = if l > 0.0 {
+                (1.0 - l0 / l).max(0.0)
+            } else {
+                0.0
+            };
+            system.spring.push((h2 * k, transverse, d));
+        }
+        system.bend.clear();
+        for (&[a, b, c], &k) in self.springs.bends.iter().zip(&self.springs.bend_stiffness) {
+            let (a, b, c) = (a as usize, b as usize, c as usize);
+            let lap = (x[a] + x[c] - x[b] * 2.0) * k;
+            force[a] -= lap;
+            force[c] -= lap;
+            force[b] += lap * 2.0;
+            system.bend.push(h2 * k);
+        }
+        system.build_preconditioner(&self.springs);
+    }
+
+    /// Marks driven and resting particles as constrained and sets their prescribed Δv. A
+    /// resting particle whose net impulse already points up is left free: it is being lifted.
+    fn constrain(&mut self, h: Real, path: &DrivenPath, s_end: Real) {
+        let Scratch {
+            system, dv, rhs, ..
+        } = &mut self.scratch;
+        let ClothState {
+            positions: x,
+            velocities: v,
+            acceleration,
+            ..
+        } = &self.state;
+        system.constraint.clear();
+        dv.clear();
+        for (((xi, vi), ai), bi) in x.iter().zip(v).zip(acceleration).zip(rhs.iter()) {
+            let guess = ai * h;
+            if xi.y <= CONTACT_HEIGHT && bi.y <= 0.0 {
+                system.constraint.push(Constraint::Ground);
+                // Land exactly on y = 0 at the step's end.
+                dv.push(Vec3::new(guess.x, -xi.y / h - vi.y, guess.z));
+            } else {
+                system.constraint.push(Constraint::Free);
+                dv.push(guess);
+            }
+        }
+        for (k, &i) in self.driven.iter().enumerate() {
+            system.constraint[i] = Constraint::Fixed;
+            dv[i] = (path.at(k, s_end) - x[i]) / h - v[i];
+        }
+    }
+
+    /// `b = h (f₀ − h K v₀)`.
+    fn right_hand_side(&mut self, h: Real) {
+        let Scratch {
+            system,
+            force,
+            rhs,
+            a_dv,
+            ..
+        } = &mut self.scratch;
+        a_dv.clear();
+        a_dv.resize(force.len(), Vec3::zeros());
+        system.apply_stiffness(&self.springs, &self.state.velocities, a_dv);
+        rhs.clear();
+        // apply_stiffness adds h² K v₀; b = h f₀ − h² K v₀.
+        rhs.extend(force.iter().zip(a_dv.iter()).map(|(f, kv)| f * h - kv));
+    }
+
+    /// Solves the system; ground contacts whose reaction pulls the cloth down are released and
+    /// the system solved again. Returns whether the last solve converged.
+    fn solve_with_contacts(&mut self) -> bool {
+        let Scratch {
+            system,
+            cg,
+            rhs,
+            dv,
+            a_dv,
+            ..
+        } = &mut self.scratch;
+        let mut converged = false;
+        for pass in 0..MAX_CONTACT_PASSES {
+            let stats = system.solve(
+                &self.springs,
+                rhs,
+                dv,
+                self.params.cg_tolerance,
+                self.params.cg_max_iterations,
+                cg,
+            );
+            self.counters.solves += 1;
+            self.counters.cg_iterations += stats.iterations as u64;
+            self.counters.unconverged += u64::from(!stats.converged);
+            converged = stats.converged;
+            system.apply(&self.springs, dv, a_dv);
+            let mut released = false;
+            for i in 0..dv.len() {
+                // The ground's impulse on the particle is (A Δv − b)_y.
+                if system.constraint[i] == Constraint::Ground && a_dv[i].y - rhs[i].y < 0.0 {
+                    system.constraint[i] = Constraint::Free;
+                    released = true;
+                }
+            }
+            if !released || pass + 1 == MAX_CONTACT_PASSES {
+                break;
+            }
+        }
+        converged
+    }
+
+    /// Coulomb friction on resting particles: the tangential velocity loses at most μ times the
+    /// ground's normal impulse, and sticks when that is enough to stop it.
+    fn apply_friction(&mut self) {
+        let mu = self.fabric.friction;
+        if mu <= 0.0 {
+            return;
+        }
+        let Scratch {
+            system,
+            rhs,
+            dv,
+            a_dv,
+            ..
+        } = &mut self.scratch;
+        for i in 0..dv.len() {
+            if system.constraint[i] != Constraint::Ground {
+                continue;
+            }
+            let normal_impulse = (a_dv[i].y - rhs[i].y).max(0.0);
+            let v = self.state.velocities[i] + dv[i];
+            dv[i] = friction(v, mu * normal_impulse / self.mass[i]) - self.state.velocities[i];
+        }
+    }
+
+    /// `v₁ = v₀ + Δv`, `x₁ = x₀ + h v₁`; particles that went through the ground stop on it.
+    fn integrate(&mut self, h: Real) {
+        let mu = self.fabric.friction;
+        let Scratch { system, dv, .. } = &self.scratch;
+        let ClothState {
+            time,
+            positions,
+            velocities,
+            acceleration,
+        } = &mut self.state;
+        *time += h;
+        for ((((x, v), a), d), &c) in positions
+            .iter_mut()
+            .zip(velocities.iter_mut())
+            .zip(acceleration.iter_mut())
+            .zip(dv)
+            .zip(&system.constraint)
+        {
+            *a = d / h;
+            *v += d;
+            *x += *v * h;
+            // Driven points go exactly where they are told, whatever the ground.
+            if x.y < 0.0 && c != Constraint::Fixed {
+                // An inelastic impact: the normal velocity is lost and friction acts on the rest.
+                let lost = (v.y.min(0.0) - x.y / h).abs();
+                x.y = 0.0;
+                v.y = v.y.max(0.0);
+                *v = friction(*v, mu * lost);
+            }
+        }
+    }
+
+    /// Reports non-finite values, runaway speed and extreme strain.
+    fn check(&self) -> Result<(), SimError> {
+        let time = self.state.time;
+        let diverged = |reason| Err(SimError::Diverged { time, reason });
+        for (particle, (x, v)) in self
+            .state
+            .positions
+            .iter()
+            .zip(&self.state.velocities)
+            .enumerate()
+        {
+            if !(x.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite())) {
+                return diverged(Divergence::NonFinite { particle });
+            }
+            let speed = v.norm();
+            if speed > MAX_SPEED {
+                return diverged(Divergence::Speed {
+                    particle,
+                    speed,
+                    limit: MAX_SPEED,
+                });
+            }
+        }
+        let limit = self.params.max_strain;
+        let x = &self.state.positions;
+        for (spring, (&[a, b], &l0)) in self.springs.pairs[..self.springs.structural]
+            .iter()
+            .zip(&self.springs.rest)
+            .enumerate()
+        {
+            let strain = ((x[a as usize] - x[b as usize]).norm() / l0 - 1.0).abs();
+            if strain > limit {
+                return diverged(Divergence::Strain {
+                    spring,
+                    strain,
+                    limit,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Where the driven points go within a frame: linearly from `start` to `end`.
+struct DrivenPath<'a> {
+    start: &'a [Vec3],
+    end: &'a [Vec3],
+}
+
+impl DrivenPath<'_> {
+    fn at(&self, k: usize, s: Real) -> Vec3 {
+        if s >= 1.0 {
+            self.end[k]
+        } else {
+            self.start[k] + (self.end[k] - self.start[k]) * s
+        }
+    }
+}
+
+/// Reduces the tangential (x, z) part of `v` by up to `dv_max`, stopping it rather than
+/// reversing it.
+fn friction(v: Vec3, dv_max: Real) -> Vec3 {
+    let speed = v.x.hypot(v.z);
+    if speed <= dv_max {
+        Vec3::new(0.0, v.y, 0.0)
+    } else {
+        let scale = 1.0 - dv_max / speed;
+        Vec3::new(v.x * scale, v.y, v.z * scale)
+    }
+}
+
+/// Unit normals per particle from central differences along the grid lines.
+fn compute_normals(grid: &ClothGrid, x: &[Vec3], out: &mut Vec<Vec3>) {
+    out.clear();
+    for j in 0..grid.nv {
+        for i in 0..grid.nu {
+            let du =
+                x[grid.index((i + 1).min(grid.nu - 1), j)] - x[grid.index(i.saturating_sub(1), j)];
+            let dv =
+                x[grid.index(i, (j + 1).min(grid.nv - 1))] - x[grid.index(i, j.saturating_sub(1))];
+            let n = dv.cross(&du);
+            let len = n.norm();
+            out.push(if len > 0.0 { n / len } else { Vec3::zeros() });
+        }
+    }
+}
