@@ -13,10 +13,28 @@ const MAX_SPEED: Real = 1.0e3;
 const CONTACT_HEIGHT: Real = 1.0e-9;
 /// Adaptive stepping halves a step whose largest strain grows by more than this.
 const ADAPTIVE_STRAIN_GROWTH: Real = 0.05;
-/// How often one step may release contacts that pull the cloth down and solve again. One:
-/// a contact that turns adhesive during a step is released by the next step's force test,
-/// which costs a step's delay instead of a second solve.
-const MAX_CONTACT_PASSES: usize = 1;
+/// Newton iterations after the linearised step, at most.
+const MAX_NEWTON_ITERATIONS: usize = 8;
+/// Newton iterations start only when a step stretches its most strained spring by more than
+/// this: the signature of a linearisation that failed. Other steps take none.
+const NEWTON_STRAIN_GROWTH: Real = 0.02;
+/// The linearised step is accepted once the backward-Euler residual at its end is this small
+/// relative to the step's right-hand side.
+const NEWTON_TOLERANCE: Real = 1e-2;
+/// Solves per step that may release contacts turned adhesive and solve again.
+const MAX_CONTACT_PASSES: usize = 3;
+/// A resting particle is released mid-step when the ground would pull it down by more than
+/// this fraction of its weight; weaker pulls are released by the next step's force test.
+const ADHESION_RELEASE: Real = 0.1;
+
+/// What a linear solve computes.
+#[derive(Clone, Copy)]
+enum Unknown {
+    /// The step's velocity change Δv (Baraff & Witkin).
+    VelocityChange,
+    /// A Newton correction added to Δv.
+    Correction,
+}
 
 /// Counters of the work done, for benchmarks and tuning.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -29,6 +47,8 @@ pub struct SimCounters {
     pub cg_iterations: u64,
     /// Solves that stopped at the iteration cap.
     pub unconverged: u64,
+    /// Newton iterations beyond the linearised step.
+    pub newton_iterations: u64,
 }
 
 /// A mass-spring cloth integrated with implicit Euler (Baraff & Witkin 1998): one linearised
@@ -71,6 +91,11 @@ struct Scratch {
     rhs: Vec<Vec3>,
     dv: Vec<Vec3>,
     a_dv: Vec<Vec3>,
+    /// A Newton correction to `dv`.
+    delta: Vec<Vec3>,
+    /// The Newton iterate's positions and velocities.
+    xk: Vec<Vec3>,
+    vk: Vec<Vec3>,
     normals: Vec<Vec3>,
     /// States to come back to when an adaptive step is split, one per depth.
     snapshots: Vec<ClothState>,
@@ -238,26 +263,82 @@ impl Simulator {
     /// Returns whether every linear solve converged.
     fn step(&mut self, h: Real, path: &DrivenPath, s_end: Real) -> Result<bool, SimError> {
         self.counters.steps += 1;
+        // Baraff & Witkin: one Newton step of backward Euler, linearised at the start.
+        self.begin_iterate();
         self.linearise(h);
-        self.right_hand_side(h);
+        self.baraff_witkin_rhs(h);
         self.constrain(h, path, s_end);
-        let converged = self.solve_with_contacts();
+        let mut converged = self.solve(Unknown::VelocityChange);
+        for _ in 1..MAX_CONTACT_PASSES {
+            if !self.release_adhesive_contacts(h) {
+                break;
+            }
+            converged = self.solve(Unknown::VelocityChange);
+        }
+        // A step that rotates springs far (a jerked corner, a hard landing) defeats the
+        // linearisation and leaves them stretched; full Newton iterations on the backward-Euler
+        // equations, linearised where the step ended, pull them back.
+        let reference = self.residual_norm();
+        self.advance_iterate(h);
+        let strain_growth = self.springs.max_structural_strain(&self.scratch.xk)
+            - self.springs.max_structural_strain(&self.state.positions);
+        let iterations = if strain_growth > NEWTON_STRAIN_GROWTH {
+            MAX_NEWTON_ITERATIONS
+        } else {
+            0
+        };
+        for k in 0..iterations {
+            if k > 0 {
+                self.advance_iterate(h);
+            }
+            self.linearise(h);
+            self.newton_rhs(h);
+            if self.residual_norm() <= NEWTON_TOLERANCE * reference {
+                break;
+            }
+            self.counters.newton_iterations += 1;
+            converged &= self.solve(Unknown::Correction);
+        }
         self.apply_friction();
         self.integrate(h);
         self.check()?;
         Ok(converged)
     }
 
-    /// Forces at the step's start and the linearised system around it.
+    /// Starts the Newton iterate at the step's start state.
+    fn begin_iterate(&mut self) {
+        let Scratch { xk, vk, .. } = &mut self.scratch;
+        xk.clone_from(&self.state.positions);
+        vk.clone_from(&self.state.velocities);
+    }
+
+    /// Moves the iterate to `v = v₀ + Δv`, `x = x₀ + h v`.
+    fn advance_iterate(&mut self, h: Real) {
+        let Scratch { xk, vk, dv, .. } = &mut self.scratch;
+        for ((((x, v), x0), v0), d) in xk
+            .iter_mut()
+            .zip(vk.iter_mut())
+            .zip(&self.state.positions)
+            .zip(&self.state.velocities)
+            .zip(dv.iter())
+        {
+            *v = v0 + d;
+            *x = x0 + *v * h;
+        }
+    }
+
+    /// Forces at the iterate and the system linearised around it.
     fn linearise(&mut self, h: Real) {
         let n = self.grid.len();
         let Scratch {
             system,
             force,
             normals,
+            xk,
+            vk,
             ..
         } = &mut self.scratch;
-        let (x, v) = (&self.state.positions, &self.state.velocities);
+        let (x, v) = (&*xk, &*vk);
         let damping = self.fabric.damping;
         force.clear();
         force.extend(
@@ -347,8 +428,8 @@ impl Simulator {
         }
     }
 
-    /// `b = h (f₀ − h K v₀)`.
-    fn right_hand_side(&mut self, h: Real) {
+    /// `b = h (f₀ − h K v₀)`: the right-hand side of the step linearised at its start.
+    fn baraff_witkin_rhs(&mut self, h: Real) {
         let Scratch {
             system,
             force,
@@ -358,51 +439,92 @@ impl Simulator {
         } = &mut self.scratch;
         a_dv.clear();
         a_dv.resize(force.len(), Vec3::zeros());
+        // apply_stiffness adds h² K v₀.
         system.apply_stiffness(&self.springs, &self.state.velocities, a_dv);
         rhs.clear();
-        // apply_stiffness adds h² K v₀; b = h f₀ − h² K v₀.
         rhs.extend(force.iter().zip(a_dv.iter()).map(|(f, kv)| f * h - kv));
     }
 
-    /// Solves the system; ground contacts whose reaction pulls the cloth down are released and
-    /// the system solved again. Returns whether the last solve converged.
-    fn solve_with_contacts(&mut self) -> bool {
+    /// Releases resting particles that the ground pulls down (by more than the slack
+    /// `ADHESION_RELEASE`); returns whether any was released.
+    fn release_adhesive_contacts(&mut self, h: Real) -> bool {
+        let Scratch { system, a_dv, .. } = &mut self.scratch;
+        let weight = self.gravity.norm() * h;
+        let mut released = false;
+        for ((c, impulse), m) in system
+            .constraint
+            .iter_mut()
+            .zip(a_dv.iter())
+            .zip(&self.mass)
+        {
+            if *c == Constraint::Ground && impulse.y < -ADHESION_RELEASE * m * weight {
+                *c = Constraint::Free;
+                released = true;
+            }
+        }
+        released
+    }
+
+    /// Norm of the free part of the right-hand side.
+    fn residual_norm(&self) -> Real {
+        let Scratch { system, rhs, .. } = &self.scratch;
+        system.free_norm(rhs)
+    }
+
+    /// `b = h f(x, v) − M (v − v₀)`: minus the backward-Euler residual at the iterate.
+    fn newton_rhs(&mut self, h: Real) {
+        let Scratch { force, rhs, dv, .. } = &mut self.scratch;
+        rhs.clear();
+        rhs.extend(
+            force
+                .iter()
+                .zip(dv.iter())
+                .zip(&self.mass)
+                .map(|((f, d), m)| f * h - d * *m),
+        );
+    }
+
+    /// Solves the system for the unknown; contacts keep the prescription `constrain` gave them.
+    /// Leaves the ground's impulse on each particle, `(A x − b)_y`, in `a_dv` for friction.
+    fn solve(&mut self, unknown: Unknown) -> bool {
         let Scratch {
             system,
             cg,
             rhs,
             dv,
             a_dv,
+            delta,
             ..
         } = &mut self.scratch;
-        let mut converged = false;
-        for pass in 0..MAX_CONTACT_PASSES {
-            let stats = system.solve(
-                &self.springs,
-                rhs,
-                dv,
-                self.params.cg_tolerance,
-                self.params.cg_max_iterations,
-                cg,
-            );
-            self.counters.solves += 1;
-            self.counters.cg_iterations += stats.iterations as u64;
-            self.counters.unconverged += u64::from(!stats.converged);
-            converged = stats.converged;
-            system.apply(&self.springs, dv, a_dv);
-            let mut released = false;
-            for i in 0..dv.len() {
-                // The ground's impulse on the particle is (A Δv − b)_y.
-                if system.constraint[i] == Constraint::Ground && a_dv[i].y - rhs[i].y < 0.0 {
-                    system.constraint[i] = Constraint::Free;
-                    released = true;
-                }
-            }
-            if !released || pass + 1 == MAX_CONTACT_PASSES {
-                break;
+        if let Unknown::Correction = unknown {
+            delta.clear();
+            delta.resize(rhs.len(), Vec3::zeros());
+        }
+        let x = match unknown {
+            Unknown::VelocityChange => &mut *dv,
+            Unknown::Correction => &mut *delta,
+        };
+        let stats = system.solve(
+            &self.springs,
+            rhs,
+            x,
+            self.params.cg_tolerance,
+            self.params.cg_max_iterations,
+            cg,
+        );
+        self.counters.solves += 1;
+        self.counters.cg_iterations += stats.iterations as u64;
+        self.counters.unconverged += u64::from(!stats.converged);
+        system.apply(&self.springs, &*x, a_dv);
+        for (a, b) in a_dv.iter_mut().zip(rhs.iter()) {
+            *a -= b;
+        }
+        if let Unknown::Correction = unknown {
+            for (d, c) in dv.iter_mut().zip(delta.iter()) {
+                *d += c;
             }
         }
-        converged
+        stats.converged
     }
 
     /// Coulomb friction on resting particles: the tangential velocity loses at most μ times the
@@ -413,17 +535,13 @@ impl Simulator {
             return;
         }
         let Scratch {
-            system,
-            rhs,
-            dv,
-            a_dv,
-            ..
+            system, dv, a_dv, ..
         } = &mut self.scratch;
         for i in 0..dv.len() {
             if system.constraint[i] != Constraint::Ground {
                 continue;
             }
-            let normal_impulse = (a_dv[i].y - rhs[i].y).max(0.0);
+            let normal_impulse = a_dv[i].y.max(0.0);
             let v = self.state.velocities[i] + dv[i];
             dv[i] = friction(v, mu * normal_impulse / self.mass[i]) - self.state.velocities[i];
         }

@@ -63,6 +63,15 @@ fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
 }
 
 impl ImplicitSystem {
+    /// Euclidean norm of the unconstrained components of `v`.
+    pub fn free_norm(&self, v: &[Vec3]) -> Real {
+        v.iter()
+            .zip(&self.constraint)
+            .map(|(x, k)| k.filter(*x).norm_squared())
+            .sum::<Real>()
+            .sqrt()
+    }
+
     /// `out = A p`.
     pub fn apply(&self, springs: &SpringSet, p: &[Vec3], out: &mut [Vec3]) {
         for ((o, x), &d) in out.iter_mut().zip(p).zip(&self.diag) {
