@@ -9,7 +9,10 @@ pub enum CameraError {
     #[error("K is singular or malformed (fx, fy must be non-zero, last row [0 0 1])")]
     SingularK,
     #[error("R is not a rotation (|RᵀR − I| = {orthogonality_error:.3e}, det = {det:.6})")]
-    NotRotation { orthogonality_error: Real, det: Real },
+    NotRotation {
+        orthogonality_error: Real,
+        det: Real,
+    },
     #[error("image size {width}×{height} must be at least 1×1")]
     ImageSize { width: u32, height: u32 },
 }
@@ -58,12 +61,22 @@ impl Camera {
         let orthogonality_error = (r.transpose() * r - Mat3::identity()).abs().max();
         let det = r.determinant();
         if orthogonality_error > Self::ROTATION_TOLERANCE || (det - 1.0).abs() > 1e-6 {
-            return Err(CameraError::NotRotation { orthogonality_error, det });
+            return Err(CameraError::NotRotation {
+                orthogonality_error,
+                det,
+            });
         }
         if width == 0 || height == 0 {
             return Err(CameraError::ImageSize { width, height });
         }
-        Ok(Camera { k, dist, r, t, width, height })
+        Ok(Camera {
+            k,
+            dist,
+            r,
+            t,
+            width,
+            height,
+        })
     }
 
     /// Intrinsic matrix `K`.
@@ -106,10 +119,115 @@ impl Camera {
         -(self.r.transpose() * self.t)
     }
 
+    /// Smallest camera-space depth that still projects; nearer points (and those behind the
+    /// camera) have no image, as in `project`'s `None`.
+    pub const MIN_DEPTH: Real = 1e-9;
+
     /// Projects a world point to pixels as `cv::projectPoints` does; `None` when the point is not
-    /// in front of the camera (z_cam ≤ 1e-9).
+    /// in front of the camera (z_cam ≤ [`Camera::MIN_DEPTH`]) or is not finite.
+    ///
+    /// Like OpenCV, only `fx, fy, cx, cy` of `K` are used: `cv::projectPoints` ignores the skew
+    /// `K[0][1]`, and matching it bit for bit matters more than honouring a term no calibration
+    /// we load ever sets.
+    #[inline]
     pub fn project(&self, p: &Vec3) -> Option<Point2> {
-        let _ = p;
-        todo!("projection with distortion")
+        self.project_camera(&self.to_camera(p))
+    }
+
+    /// Projects every point of `points` into `out` (cleared first, so its capacity is reused):
+    /// `out[i]` is `project(&points[i])`.
+    pub fn project_all(&self, points: &[Vec3], out: &mut Vec<Option<Point2>>) {
+        out.clear();
+        out.extend(points.iter().map(|p| self.project(p)));
+    }
+
+    /// Distortion and intrinsics applied to a point already in camera coordinates.
+    #[inline]
+    fn project_camera(&self, c: &Vec3) -> Option<Point2> {
+        // A NaN depth (from a NaN position) has no image either.
+        if c.z.is_nan() || c.z <= Self::MIN_DEPTH {
+            return None;
+        }
+        let inv_z = 1.0 / c.z;
+        let (x, y) = (c.x * inv_z, c.y * inv_z);
+        let [k1, k2, p1, p2, k3] = self.dist;
+        let r2 = x * x + y * y;
+        // Same term order as OpenCV's `cvProjectPoints2Internal`, so rounding agrees too.
+        let radial = 1.0 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2;
+        let a1 = 2.0 * x * y;
+        let a2 = r2 + 2.0 * x * x;
+        let a3 = r2 + 2.0 * y * y;
+        let xd = x * radial + p1 * a1 + p2 * a2;
+        let yd = y * radial + p1 * a3 + p2 * a1;
+        let (fx, fy) = (self.k[(0, 0)], self.k[(1, 1)]);
+        let (cx, cy) = (self.k[(0, 2)], self.k[(1, 2)]);
+        let (u, v) = (xd * fx + cx, yd * fy + cy);
+        if u.is_finite() && v.is_finite() {
+            Some(Point2::new(u, v))
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn identity_camera(dist: [Real; 5]) -> Camera {
+        let k = Mat3::new(500.0, 0.0, 320.0, 0.0, 480.0, 240.0, 0.0, 0.0, 1.0);
+        Camera::new(k, dist, Mat3::identity(), Vec3::zeros(), 640, 480).expect("valid camera")
+    }
+
+    #[test]
+    fn optical_axis_projects_to_the_principal_point() {
+        let cam = identity_camera([-0.3, 0.1, 0.01, -0.02, -0.02]);
+        let p = cam.project(&Vec3::new(0.0, 0.0, 3.0)).expect("in front");
+        assert_eq!((p.x, p.y), (320.0, 240.0));
+    }
+
+    #[test]
+    fn points_behind_or_on_the_camera_plane_have_no_image() {
+        let cam = identity_camera([0.0; 5]);
+        assert_eq!(cam.project(&Vec3::new(0.1, 0.2, -1.0)), None);
+        assert_eq!(cam.project(&Vec3::new(0.1, 0.2, 0.0)), None);
+        assert_eq!(cam.project(&Vec3::new(0.1, 0.2, Camera::MIN_DEPTH)), None);
+        assert_eq!(cam.project(&Vec3::new(0.0, 0.0, Real::NAN)), None);
+        assert!(cam.project(&Vec3::new(0.1, 0.2, 2e-9)).is_some());
+    }
+
+    #[test]
+    fn translation_moves_the_camera_not_the_world() {
+        // Camera 2 m behind the origin along −z, looking down +z: the origin is 2 m ahead.
+        let k = Mat3::new(500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0);
+        let cam = Camera::new(
+            k,
+            [0.0; 5],
+            Mat3::identity(),
+            Vec3::new(0.0, 0.0, 2.0),
+            640,
+            480,
+        )
+        .expect("valid camera");
+        let p = cam.project(&Vec3::new(0.4, -0.2, 0.0)).expect("in front");
+        assert!((p.x - (320.0 + 500.0 * 0.2)).abs() < 1e-12, "{p}");
+        assert!((p.y - (240.0 - 500.0 * 0.1)).abs() < 1e-12, "{p}");
+        assert!((cam.centre() - Vec3::new(0.0, 0.0, -2.0)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn project_all_matches_project_and_reuses_the_buffer() {
+        let cam = identity_camera([-0.2, 0.05, 0.0, 0.0, 0.0]);
+        let pts = [
+            Vec3::new(0.1, 0.0, 1.0),
+            Vec3::new(0.0, 0.0, -1.0),
+            Vec3::new(-0.3, 0.2, 2.0),
+        ];
+        let mut out = vec![None; 10];
+        cam.project_all(&pts, &mut out);
+        assert_eq!(out.len(), 3);
+        for (p, q) in pts.iter().zip(&out) {
+            assert_eq!(cam.project(p), *q);
+        }
     }
 }
