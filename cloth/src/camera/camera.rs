@@ -15,6 +15,8 @@ pub enum CameraError {
     },
     #[error("image size {width}×{height} must be at least 1×1")]
     ImageSize { width: u32, height: u32 },
+    #[error("look-at needs distinct eye and target and an up vector not along the view direction")]
+    DegenerateLookAt,
 }
 
 /// An OpenCV pinhole camera: `x_cam = R·x_world + t`, then the `k1 k2 p1 p2 k3` distortion, then
@@ -77,6 +79,31 @@ impl Camera {
             width,
             height,
         })
+    }
+
+    /// A camera at `eye` looking at `target`, rolled so that the world direction `up` appears
+    /// up in the image (OpenCV axes: x right, y down, z forward). Convenient for synthetic scenes,
+    /// tests and benchmarks, where a pose is easier to state than `R` and `t`.
+    pub fn look_at(
+        k: Mat3,
+        dist: [Real; 5],
+        eye: &Vec3,
+        target: &Vec3,
+        up: &Vec3,
+        width: u32,
+        height: u32,
+    ) -> Result<Camera, CameraError> {
+        let forward = (target - eye)
+            .try_normalize(Real::EPSILON)
+            .ok_or(CameraError::DegenerateLookAt)?;
+        let right = forward
+            .cross(up)
+            .try_normalize(Real::EPSILON)
+            .ok_or(CameraError::DegenerateLookAt)?;
+        let down = forward.cross(&right);
+        let r = Mat3::from_rows(&[right.transpose(), down.transpose(), forward.transpose()]);
+        let t = -(r * eye);
+        Camera::new(k, dist, r, t, width, height)
     }
 
     /// Intrinsic matrix `K`.
@@ -213,6 +240,25 @@ mod tests {
         assert!((p.x - (320.0 + 500.0 * 0.2)).abs() < 1e-12, "{p}");
         assert!((p.y - (240.0 - 500.0 * 0.1)).abs() < 1e-12, "{p}");
         assert!((cam.centre() - Vec3::new(0.0, 0.0, -2.0)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn look_at_puts_the_target_at_the_principal_point_and_up_at_the_top() {
+        let k = Mat3::new(500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0);
+        let (eye, target) = (Vec3::new(1.0, 2.0, -2.5), Vec3::new(0.5, 0.1, 0.5));
+        let cam = Camera::look_at(k, [0.0; 5], &eye, &target, &Vec3::y(), 640, 480)
+            .expect("valid camera");
+        let p = cam.project(&target).expect("in front");
+        assert!(
+            (p.x - 320.0).abs() < 1e-9 && (p.y - 240.0).abs() < 1e-9,
+            "{p}"
+        );
+        let above = cam.project(&(target + Vec3::y() * 0.1)).expect("in front");
+        assert!(above.y < 240.0, "{above}");
+        assert!((cam.centre() - eye).norm() < 1e-12);
+        let straight_down =
+            Camera::look_at(k, [0.0; 5], &eye, &(eye - Vec3::y()), &Vec3::y(), 640, 480);
+        assert_eq!(straight_down, Err(CameraError::DegenerateLookAt));
     }
 
     #[test]
