@@ -51,12 +51,14 @@ impl BitMask {
     }
 
     /// One row's words.
+    #[inline]
     pub fn row(&self, y: u32) -> &[u64] {
         let start = y as usize * self.words_per_row;
         &self.words[start..start + self.words_per_row]
     }
 
     /// One row's words, mutable. Callers keep the bits past the width zero.
+    #[inline]
     pub fn row_mut(&mut self, y: u32) -> &mut [u64] {
         let start = y as usize * self.words_per_row;
         &mut self.words[start..start + self.words_per_row]
@@ -95,7 +97,7 @@ impl BitMask {
     }
 
     /// Sets pixels `x0..x1` of row `y`, whole words at a time; the span is clipped to the image.
-    #[inline]
+    #[inline(always)]
     pub fn set_span(&mut self, y: u32, x0: u32, x1: u32) {
         let x1 = x1.min(self.width);
         if y >= self.height || x0 >= x1 {
@@ -104,12 +106,14 @@ impl BitMask {
         let row = self.row_mut(y);
         let (w0, w1) = (x0 as usize / 64, (x1 - 1) as usize / 64);
         let (head, tail) = (!0u64 << (x0 % 64), !0u64 >> (63 - (x1 - 1) % 64));
-        if w0 == w1 {
-            row[w0] |= head & tail;
-        } else {
-            row[w0] |= head;
+        // Short spans land in one word or two about equally often in a mesh; choosing the masks
+        // with selects instead of branching avoids a mispredicted branch per span. When w0 == w1
+        // both writes hit the same word with the same bits.
+        let single = w0 == w1;
+        row[w0] |= head & if single { tail } else { !0 };
+        row[w1] |= tail & if single { head } else { !0 };
+        if w1 > w0 + 1 {
             row[w0 + 1..w1].fill(!0);
-            row[w1] |= tail;
         }
     }
 

@@ -12,6 +12,6 @@ pub use bitmask::BitMask;
 pub use error::RasterError;
 pub use observed_mask::ObservedMask;
 pub use pixel_box::PixelBox;
-pub use rasterize::{rasterize_triangle, rasterize_triangles, MAX_COORDINATE};
+pub use rasterize::{rasterize_triangle, rasterize_triangles, EDGE_TOLERANCE, MAX_COORDINATE};
 pub use score::MaskScore;
 pub use silhouette_renderer::SilhouetteRenderer;

@@ -1,7 +1,7 @@
 //! Scanline rasterisation of 2-D triangles into a [`BitMask`].
 //!
 //! Coverage rule: pixel (x, y) is covered when its centre (x + 0.5, y + 0.5) lies inside a
-//! triangle or on its boundary. The test is inclusive so that triangles sharing an edge never
+//! triangle or on its boundary (within [`EDGE_TOLERANCE`]). The test is inclusive so that triangles sharing an edge never
 //! leave a hole between them: both compute the edge's crossing of a row from the same two
 //! endpoints in the same order, so they agree on it to the last bit. A silhouette is a union, so
 //! the double coverage of shared edges and of overlapping folds costs nothing.
@@ -14,6 +14,11 @@ use crate::math::{Point2, Real};
 /// plane, where its projection is no longer the triangle spanned by the projected corners. Below it
 /// every product in the edge set-up is finite.
 pub const MAX_COORDINATE: Real = 1e15;
+
+/// How far outside a triangle, in pixels, a pixel centre may lie and still count as covered.
+/// It makes "on the edge" robust to the rounding of the edge interpolation (about 1e-13 px for
+/// image-sized coordinates) and is far too small to change any real silhouette.
+pub const EDGE_TOLERANCE: Real = 1e-9;
 
 /// Rasterises every triangle of `triangles` (vertex indices into `points`) into `mask` and
 /// returns the box of pixels it set (already clipped to the image).
@@ -48,45 +53,35 @@ pub fn rasterize_triangle(a: Point2, b: Point2, c: Point2, mask: &mut BitMask) -
     if area2 == 0.0 {
         return PixelBox::EMPTY;
     }
-    let y_min = a.y.min(b.y).min(c.y);
-    let y_max = a.y.max(b.y).max(c.y);
-    // Rows whose centre lies in [y_min, y_max], clipped to the image. The clamps happen in floating
-    // point, before any conversion, so off-image coordinates cannot wrap.
-    let row_first = (y_min - 0.5).ceil().max(0.0);
-    let row_last = (y_max - 0.5).floor().min((height - 1) as Real);
-    if row_first > row_last {
-        return PixelBox::EMPTY;
+    // Sorting by (y, x) puts every edge's end points in the canonical order `Edge` relies on.
+    let above = |p: &Point2, q: &Point2| (p.y, p.x) < (q.y, q.x);
+    let (mut top, mut mid, mut bottom) = (a, b, c);
+    if above(&mid, &top) {
+        std::mem::swap(&mut top, &mut mid);
     }
-    let edges = [Edge::new(a, b), Edge::new(b, c), Edge::new(c, a)];
-    let last_column = (width - 1) as Real;
-    let (mut x0, mut x1, mut y0, mut y1) = (u32::MAX, 0u32, u32::MAX, 0u32);
-    for y in row_first as u32..=row_last as u32 {
-        let centre = y as Real + 0.5;
-        let (mut lo, mut hi) = (Real::INFINITY, Real::NEG_INFINITY);
-        for e in &edges {
-            if let Some((l, h)) = e.crossing(centre) {
-                lo = lo.min(l);
-                hi = hi.max(h);
-            }
+    if above(&bottom, &mid) {
+        std::mem::swap(&mut mid, &mut bottom);
+        if above(&mid, &top) {
+            std::mem::swap(&mut top, &mut mid);
         }
-        // Columns whose centre lies in [lo, hi], clipped to the image.
-        let first = (lo - 0.5).ceil().max(0.0);
-        let last = (hi - 0.5).floor().min(last_column);
-        if first > last {
-            continue;
-        }
-        let (first, last) = (first as u32, last as u32);
-        mask.set_span(y, first, last + 1);
-        x0 = x0.min(first);
-        x1 = x1.max(last + 1);
-        y0 = y0.min(y);
-        y1 = y + 1;
     }
-    if y0 == u32::MAX {
-        PixelBox::EMPTY
-    } else {
-        PixelBox::new(x0, y0, x1, y1)
+    let long = Edge::new(top, bottom);
+    let (upper, lower) = (Edge::new(top, mid), Edge::new(mid, bottom));
+    // Rows whose centre lies in [top.y, bottom.y], clipped to the image; rows whose centre is
+    // above `mid.y` (smaller y) meet the upper short edge, the others the lower one. The clamps
+    // come before any conversion, so off-image coordinates cannot wrap.
+    let rows = |y: Real| (y - 0.5).clamp(-1.0, height as Real);
+    let first = ceil_small(rows(top.y)).max(0);
+    let split = ceil_small(rows(mid.y)).max(0);
+    let end = (floor_small(rows(bottom.y)) + 1).min(height as i64);
+    let mut spans = SpanWriter::new(mask);
+    for y in first..split.min(end) {
+        spans.row(y as u32, &long, &upper);
     }
+    for y in split.max(first)..end {
+        spans.row(y as u32, &long, &lower);
+    }
+    spans.touched()
 }
 
 fn in_range(p: &Point2) -> bool {
@@ -94,51 +89,155 @@ fn in_range(p: &Point2) -> bool {
     p.x.abs() <= MAX_COORDINATE && p.y.abs() <= MAX_COORDINATE
 }
 
-/// A triangle edge with its endpoints in a canonical order (lower y first), so that the two
-/// triangles sharing it compute bit-identical row crossings whatever their vertex order.
+/// `v.floor()` for values well inside the `i64` range, without the libm call that `floor` is on
+/// targets lacking SSE4.1.
+#[inline]
+fn floor_small(v: Real) -> i64 {
+    let t = v as i64;
+    t - i64::from((t as Real) > v)
+}
+
+/// `v.ceil()` for values well inside the `i64` range; see [`floor_small`].
+#[inline]
+fn ceil_small(v: Real) -> i64 {
+    let t = v as i64;
+    t + i64::from((t as Real) < v)
+}
+
+/// Fills the row spans of one triangle and tracks the box they cover.
+struct SpanWriter<'m> {
+    mask: &'m mut BitMask,
+    width: u32,
+    column_bound: Real,
+    x0: u32,
+    x1: u32,
+    y0: u32,
+    y1: u32,
+}
+
+impl<'m> SpanWriter<'m> {
+    fn new(mask: &'m mut BitMask) -> SpanWriter<'m> {
+        let width = mask.width();
+        SpanWriter {
+            mask,
+            width,
+            column_bound: width as Real + 1.0,
+            x0: u32::MAX,
+            x1: 0,
+            y0: u32::MAX,
+            y1: 0,
+        }
+    }
+
+    /// Fills row `y` between the crossings of its centre line with edges `e` and `f`.
+    #[inline(always)]
+    fn row(&mut self, y: u32, e: &Edge, f: &Edge) {
+        let centre = y as Real + 0.5;
+        let (el, eh) = e.crossing(centre);
+        let (fl, fh) = f.crossing(centre);
+        // Columns x whose centre x + 0.5 lies in [lo − ε, hi + ε] are ⌊lo + 0.5 − ε⌋..⌊hi + 0.5 + ε⌋
+        // (half-open; the first bound is strict only exactly at the tolerance). Clamped to the
+        // image both are ≥ 0, where truncation is floor: one instruction instead of a libm call.
+        // Nothing here is NaN, so plain comparisons do (`f64::min` also handles NaN, at a cost).
+        let lo = clamp_fast(
+            min_fast(el, fl) + (0.5 - EDGE_TOLERANCE),
+            0.0,
+            self.column_bound,
+        );
+        let hi = clamp_fast(
+            max_fast(eh, fh) + (0.5 + EDGE_TOLERANCE),
+            0.0,
+            self.column_bound,
+        );
+        let (first, end) = (lo as u32, (hi as u32).min(self.width));
+        if first >= end {
+            return;
+        }
+        self.mask.set_span(y, first, end);
+        self.x0 = self.x0.min(first);
+        self.x1 = self.x1.max(end);
+        self.y0 = self.y0.min(y);
+        self.y1 = y + 1;
+    }
+
+    fn touched(&self) -> PixelBox {
+        if self.y0 == u32::MAX {
+            PixelBox::EMPTY
+        } else {
+            PixelBox::new(self.x0, self.y0, self.x1, self.y1)
+        }
+    }
+}
+
+#[inline(always)]
+fn min_fast(a: Real, b: Real) -> Real {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn max_fast(a: Real, b: Real) -> Real {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+#[inline(always)]
+fn clamp_fast(v: Real, lo: Real, hi: Real) -> Real {
+    min_fast(max_fast(v, lo), hi)
+}
+
+/// A triangle edge with its end points in canonical (y, x) order, so that the two triangles
+/// sharing it compute bit-identical row crossings whatever their vertex order.
 struct Edge {
     x_top: Real,
     y_top: Real,
-    y_bottom: Real,
-    dx: Real,
-    dy: Real,
+    /// dx/dy, 0 for a horizontal edge.
+    slope: Real,
+    horizontal: bool,
     x_min: Real,
     x_max: Real,
 }
 
 impl Edge {
-    fn new(p: Point2, q: Point2) -> Edge {
-        let (top, bottom) = if (p.y, p.x) <= (q.y, q.x) {
-            (p, q)
-        } else {
-            (q, p)
-        };
+    fn new(top: Point2, bottom: Point2) -> Edge {
+        let dy = bottom.y - top.y;
+        let horizontal = dy == 0.0;
         Edge {
             x_top: top.x,
             y_top: top.y,
-            y_bottom: bottom.y,
-            dx: bottom.x - top.x,
-            dy: bottom.y - top.y,
-            x_min: p.x.min(q.x),
-            x_max: p.x.max(q.x),
+            slope: if horizontal {
+                0.0
+            } else {
+                (bottom.x - top.x) / dy
+            },
+            horizontal,
+            x_min: min_fast(top.x, bottom.x),
+            x_max: max_fast(top.x, bottom.x),
         }
     }
 
-    /// The x-interval where the edge meets the horizontal line at `y`, if it does. A horizontal
-    /// edge on the line meets it along its whole length.
-    #[inline]
-    fn crossing(&self, y: Real) -> Option<(Real, Real)> {
-        if y < self.y_top || y > self.y_bottom {
-            return None;
+    /// The x-interval where the edge meets the horizontal line at `y`, which the caller has
+    /// checked lies within the edge's y-range. A horizontal edge meets it along its whole length.
+    #[inline(always)]
+    fn crossing(&self, y: Real) -> (Real, Real) {
+        if self.horizontal {
+            return (self.x_min, self.x_max);
         }
-        if self.dy == 0.0 {
-            return Some((self.x_min, self.x_max));
-        }
-        // Multiply before dividing: exact for the small rationals that tests and pixel-aligned
-        // meshes produce, so a centre exactly on an edge is found on it. The clamp keeps rounding
-        // from pushing the crossing past the edge's own end points.
-        let x = (self.x_top + (y - self.y_top) * self.dx / self.dy).clamp(self.x_min, self.x_max);
-        Some((x, x))
+        // The slope is computed once per edge rather than dividing per row (the division was
+        // the raster's largest cost); `EDGE_TOLERANCE` absorbs its rounding. The clamp keeps
+        // rounding from pushing the crossing past the edge's own end points.
+        let x = clamp_fast(
+            self.x_top + (y - self.y_top) * self.slope,
+            self.x_min,
+            self.x_max,
+        );
+        (x, x)
     }
 }
 

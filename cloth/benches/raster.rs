@@ -1,0 +1,113 @@
+//! Silhouette cost per camera view: project + rasterise, XOR/IoU against an observation, and both.
+//!
+//! A 20 × 20-particle, 1 m cloth, lifted and folded, seen by a distorted 640 × 480 camera from
+//! about 2.5 m, so the silhouette covers a realistic part of the image.
+
+use std::f64::consts::PI;
+use std::hint::black_box;
+
+use clothfit_cloth::camera::Camera;
+use clothfit_cloth::math::{Mat3, Real, Vec3};
+use clothfit_cloth::model::{ClothGrid, Pose};
+use clothfit_cloth::raster::{ObservedMask, SilhouetteRenderer};
+use criterion::{criterion_group, criterion_main, Criterion};
+
+/// Cloth positions with a lifted corner and a fold; `phase` shifts the shape slightly.
+fn folded_cloth(grid: &ClothGrid, phase: Real) -> Vec<Vec3> {
+    let mut positions = grid.flat_positions(&Pose {
+        origin: [-0.5, 0.0, -0.5],
+        yaw_deg: 10.0,
+    });
+    for (i, p) in positions.iter_mut().enumerate() {
+        let (u, v) = grid.uv(i);
+        let lift = 0.4 * (u * v).powi(2) + 0.12 * (PI * (u + phase)).sin().max(0.0) * (1.0 - v);
+        p.y = lift + 0.05 * (3.0 * PI * v + phase).sin().abs();
+        p.x += 0.06 * (2.0 * PI * v + phase).sin();
+    }
+    positions
+}
+
+fn camera() -> Camera {
+    let k = Mat3::new(600.0, 0.0, 319.5, 0.0, 600.0, 239.5, 0.0, 0.0, 1.0);
+    let dist = [-0.12, 0.03, 0.0005, -0.0003, 0.0];
+    let eye = Vec3::new(0.8, 1.6, -1.8);
+    Camera::look_at(
+        k,
+        dist,
+        &eye,
+        &Vec3::new(0.0, 0.1, 0.0),
+        &Vec3::y(),
+        640,
+        480,
+    )
+    .expect("valid camera")
+}
+
+fn bench_raster(c: &mut Criterion) {
+    let grid = ClothGrid::new(20, 20, 1.0, 1.0);
+    let triangles = grid.triangles();
+    let cam = camera();
+    let simulated = folded_cloth(&grid, 0.0);
+    let observed = {
+        let mut r = SilhouetteRenderer::new();
+        let (mask, _) = r.render(&cam, &folded_cloth(&grid, 0.15), &triangles);
+        ObservedMask::new(mask.clone())
+    };
+    let mut renderer = SilhouetteRenderer::new();
+    let (mask, bbox) = renderer.render(&cam, &simulated, &triangles);
+    let score = observed.score(mask, &bbox).expect("same size");
+    let distance = (cam.centre() - Vec3::new(0.0, 0.1, 0.0)).norm();
+    println!(
+        "camera at {distance:.2} m; silhouette {} px in a {}×{} box ({:.1} % of the image); \
+         observed {} px; xor {}, IoU {:.3}",
+        mask.count_ones(),
+        bbox.width(),
+        bbox.height(),
+        100.0 * mask.count_ones() as Real / (640.0 * 480.0),
+        observed.area(),
+        score.xor,
+        score.iou()
+    );
+    assert!(mask.count_ones() > 20_000, "silhouette unexpectedly small");
+    let expected_area = mask.count_ones();
+    let expected_xor = score.xor;
+    let expected_box = bbox;
+
+    let mut group = c.benchmark_group("silhouette_per_view");
+    group.bench_function("project_rasterise", |b| {
+        b.iter(|| {
+            let (mask, bbox) = renderer.render(&cam, black_box(&simulated), black_box(&triangles));
+            black_box(bbox);
+            // Cheap checks that the work happened: the same box, and its middle row is not empty.
+            assert_eq!(bbox, expected_box);
+            assert!(mask
+                .row(bbox.y0 + bbox.height() / 2)
+                .iter()
+                .any(|&w| w != 0));
+        })
+    });
+    let (mask, bbox) = renderer.render(&cam, &simulated, &triangles);
+    let mask = mask.clone();
+    group.bench_function("xor_iou", |b| {
+        b.iter(|| {
+            let s = observed
+                .score(black_box(&mask), black_box(&bbox))
+                .expect("same size");
+            assert_eq!(s.xor, expected_xor);
+            black_box(s.iou())
+        })
+    });
+    group.bench_function("render_and_score", |b| {
+        b.iter(|| {
+            let (mask, bbox) = renderer.render(&cam, black_box(&simulated), black_box(&triangles));
+            let s = observed.score(mask, &bbox).expect("same size");
+            assert_eq!(s.xor, expected_xor);
+            assert_eq!(s.intersection + (s.union - observed.area()), expected_area);
+            black_box(s.normalised_xor(observed.area()))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_raster);
+criterion_main!(benches);
