@@ -74,12 +74,17 @@ pub fn rasterize_triangle(a: Point2, b: Point2, c: Point2, mask: &mut BitMask) -
     let first = ceil_small(rows(top.y)).max(0);
     let split = ceil_small(rows(mid.y)).max(0);
     let end = (floor_small(rows(bottom.y)) + 1).min(height as i64);
+    // The long edge bounds every row on one side for the whole triangle: on the left when `mid`
+    // lies right of it (y down), so rows need no min/max of the two crossings.
+    let mid_right = (bottom.x - top.x) * (mid.y - top.y) < (bottom.y - top.y) * (mid.x - top.x);
     let mut spans = SpanWriter::new(mask);
-    for y in first..split.min(end) {
-        spans.row(y as u32, &long, &upper);
-    }
-    for y in split.max(first)..end {
-        spans.row(y as u32, &long, &lower);
+    let (upper_rows, lower_rows) = (first..split.min(end), split.max(first)..end);
+    if mid_right {
+        upper_rows.for_each(|y| spans.row(y as u32, &long, &upper));
+        lower_rows.for_each(|y| spans.row(y as u32, &long, &lower));
+    } else {
+        upper_rows.for_each(|y| spans.row(y as u32, &upper, &long));
+        lower_rows.for_each(|y| spans.row(y as u32, &lower, &long));
     }
     spans.touched()
 }
@@ -129,26 +134,18 @@ impl<'m> SpanWriter<'m> {
         }
     }
 
-    /// Fills row `y` between the crossings of its centre line with edges `e` and `f`.
+    /// Fills row `y` between the crossings of its centre line with edge `left` and edge `right`.
     #[inline(always)]
-    fn row(&mut self, y: u32, e: &Edge, f: &Edge) {
+    fn row(&mut self, y: u32, left: &Edge, right: &Edge) {
         let centre = y as Real + 0.5;
-        let (el, eh) = e.crossing(centre);
-        let (fl, fh) = f.crossing(centre);
         // Columns x whose centre x + 0.5 lies in [lo − ε, hi + ε] are ⌊lo + 0.5 − ε⌋..⌊hi + 0.5 + ε⌋
         // (half-open; the first bound is strict only exactly at the tolerance). Clamped to the
         // image both are ≥ 0, where truncation is floor: one instruction instead of a libm call.
         // Nothing here is NaN, so plain comparisons do (`f64::min` also handles NaN, at a cost).
-        let lo = clamp_fast(
-            min_fast(el, fl) + (0.5 - EDGE_TOLERANCE),
-            0.0,
-            self.column_bound,
-        );
-        let hi = clamp_fast(
-            max_fast(eh, fh) + (0.5 + EDGE_TOLERANCE),
-            0.0,
-            self.column_bound,
-        );
+        let lo = left.crossing(centre).0 + (0.5 - EDGE_TOLERANCE);
+        let hi = right.crossing(centre).1 + (0.5 + EDGE_TOLERANCE);
+        let lo = clamp_fast(lo, 0.0, self.column_bound);
+        let hi = clamp_fast(hi, 0.0, self.column_bound);
         let (first, end) = (lo as u32, (hi as u32).min(self.width));
         if first >= end {
             return;
