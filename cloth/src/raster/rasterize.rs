@@ -1,10 +1,14 @@
 //! Scanline rasterisation of 2-D triangles into a [`BitMask`].
 //!
 //! Coverage rule: pixel (x, y) is covered when its centre (x + 0.5, y + 0.5) lies inside a
-//! triangle or on its boundary (within [`EDGE_TOLERANCE`]). The test is inclusive so that triangles sharing an edge never
-//! leave a hole between them: both compute the edge's crossing of a row from the same two
-//! endpoints in the same order, so they agree on it to the last bit. A silhouette is a union, so
-//! the double coverage of shared edges and of overlapping folds costs nothing.
+//! triangle or on its boundary (within [`EDGE_TOLERANCE`]). The test is inclusive so that
+//! triangles sharing an edge never leave a hole between them: both compute the edge's crossing of
+//! a row from the same two end points in the same order, so they agree on it to the last bit. A
+//! silhouette is a union, so the double coverage of shared edges and of overlapping folds costs
+//! nothing.
+//!
+//! Each triangle is walked row by row; a row's span is OR-ed into the mask a `u64` word at a
+//! time, so the cost follows the number of rows, not of pixels.
 
 use super::{BitMask, PixelBox};
 use crate::math::{Point2, Real};
@@ -226,9 +230,9 @@ impl Edge {
         if self.horizontal {
             return (self.x_min, self.x_max);
         }
-        // The slope is computed once per edge rather than dividing per row (the division was
-        // the raster's largest cost); `EDGE_TOLERANCE` absorbs its rounding. The clamp keeps
-        // rounding from pushing the crossing past the edge's own end points.
+        // The slope is computed once per edge so that rows multiply instead of divide;
+        // `EDGE_TOLERANCE` absorbs its rounding. The clamp keeps rounding from pushing the
+        // crossing past the edge's own end points.
         let x = clamp_fast(
             self.x_top + (y - self.y_top) * self.slope,
             self.x_min,

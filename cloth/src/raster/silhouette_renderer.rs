@@ -7,6 +7,28 @@ use crate::math::{Point2, Vec3};
 /// Only the box touched by the previous call is cleared, so a call costs in proportion to the
 /// silhouette, not the image. Keep one renderer per camera: a change of image size reallocates
 /// the mask.
+///
+/// ```
+/// use clothfit_cloth::camera::Camera;
+/// use clothfit_cloth::math::{Mat3, Vec3};
+/// use clothfit_cloth::model::{ClothGrid, Pose};
+/// use clothfit_cloth::raster::{ObservedMask, SilhouetteRenderer};
+///
+/// let k = Mat3::new(300.0, 0.0, 159.5, 0.0, 300.0, 119.5, 0.0, 0.0, 1.0);
+/// let eye = Vec3::new(0.5, 1.5, -1.5);
+/// let cam = Camera::look_at(k, [0.0; 5], &eye, &Vec3::new(0.5, 0.0, 0.5), &Vec3::y(), 320, 240)?;
+/// let grid = ClothGrid::new(10, 10, 1.0, 1.0);
+/// let positions = grid.flat_positions(&Pose::default());
+///
+/// let mut renderer = SilhouetteRenderer::new();
+/// let (mask, bbox) = renderer.render(&cam, &positions, &grid.triangles());
+/// assert!(!bbox.is_empty());
+/// let observed = ObservedMask::new(mask.clone());
+/// let score = observed.score(mask, &bbox)?;
+/// assert_eq!(score.xor, 0);
+/// assert_eq!(score.iou(), 1.0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Clone, Debug)]
 pub struct SilhouetteRenderer {
     projected: Vec<Option<Point2>>,
@@ -117,6 +139,29 @@ mod tests {
             visible += usize::from(!bbox.is_empty());
         }
         assert!(visible >= 40, "only {visible} of 60 renders saw the cloth");
+    }
+
+    #[test]
+    fn buffers_are_reused_after_the_first_call() {
+        let cam = overhead_camera();
+        let grid = ClothGrid::new(8, 8, 0.6, 0.6);
+        let tris = grid.triangles();
+        let mut renderer = SilhouetteRenderer::new();
+        let mut pos = grid.flat_positions(&Pose {
+            origin: [-0.3, 0.0, -0.3],
+            yaw_deg: 0.0,
+        });
+        renderer.render(&cam, &pos, &tris);
+        let (projected, mask) = (
+            renderer.projected().as_ptr(),
+            renderer.mask().row(0).as_ptr(),
+        );
+        for step in 0..10 {
+            pos.iter_mut().for_each(|p| p.x += 0.01 * step as Real);
+            renderer.render(&cam, &pos, &tris);
+            assert_eq!(renderer.projected().as_ptr(), projected);
+            assert_eq!(renderer.mask().row(0).as_ptr(), mask);
+        }
     }
 
     #[test]
