@@ -1,6 +1,7 @@
 //! Calibrated pinhole cameras with OpenCV's distortion model.
 
-#[allow(clippy::module_inception)] // one main type per file, named after it
+// The file is named after its main type, as elsewhere in the crate.
+#[allow(clippy::module_inception)]
 mod camera;
 
 pub use camera::{Camera, CameraError};
