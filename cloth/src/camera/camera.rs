@@ -9,7 +9,10 @@ pub enum CameraError {
     #[error("K is singular or malformed (fx, fy must be non-zero, last row [0 0 1])")]
     SingularK,
     #[error("R is not a rotation (|RᵀR − I| = {orthogonality_error:.3e}, det = {det:.6})")]
-    NotRotation { orthogonality_error: Real, det: Real },
+    NotRotation {
+        orthogonality_error: Real,
+        det: Real,
+    },
     #[error("image size {width}×{height} must be at least 1×1")]
     ImageSize { width: u32, height: u32 },
 }
@@ -58,12 +61,22 @@ impl Camera {
         let orthogonality_error = (r.transpose() * r - Mat3::identity()).abs().max();
         let det = r.determinant();
         if orthogonality_error > Self::ROTATION_TOLERANCE || (det - 1.0).abs() > 1e-6 {
-            return Err(CameraError::NotRotation { orthogonality_error, det });
+            return Err(CameraError::NotRotation {
+                orthogonality_error,
+                det,
+            });
         }
         if width == 0 || height == 0 {
             return Err(CameraError::ImageSize { width, height });
         }
-        Ok(Camera { k, dist, r, t, width, height })
+        Ok(Camera {
+            k,
+            dist,
+            r,
+            t,
+            width,
+            height,
+        })
     }
 
     /// Intrinsic matrix `K`.

@@ -12,7 +12,10 @@ pub struct Pose {
 
 impl Default for Pose {
     fn default() -> Self {
-        Pose { origin: [0.0; 3], yaw_deg: 0.0 }
+        Pose {
+            origin: [0.0; 3],
+            yaw_deg: 0.0,
+        }
     }
 }
 
@@ -45,7 +48,12 @@ impl ClothGrid {
     pub fn new(nu: usize, nv: usize, width: Real, height: Real) -> ClothGrid {
         assert!(nu >= 2 && nv >= 2, "grid needs at least 2×2 particles");
         assert!(width > 0.0 && height > 0.0, "grid needs a positive size");
-        ClothGrid { nu, nv, width, height }
+        ClothGrid {
+            nu,
+            nv,
+            width,
+            height,
+        }
     }
 
     /// Number of particles.
@@ -138,7 +146,10 @@ mod tests {
     #[test]
     fn yawed_pose_keeps_the_cloth_on_the_ground_and_its_size() {
         let g = ClothGrid::new(3, 3, 1.0, 2.0);
-        let pose = Pose { origin: [0.5, 0.0, -0.3], yaw_deg: 30.0 };
+        let pose = Pose {
+            origin: [0.5, 0.0, -0.3],
+            yaw_deg: 30.0,
+        };
         let p = g.flat_positions(&pose);
         assert!(p.iter().all(|x| x.y.abs() < 1e-15));
         let far = p[g.index(2, 2)] - p[0];

@@ -12,7 +12,12 @@ impl BitMask {
     /// An all-zero mask.
     pub fn new(width: u32, height: u32) -> BitMask {
         let words_per_row = (width as usize).div_ceil(64);
-        BitMask { width, height, words_per_row, words: vec![0; words_per_row * height as usize] }
+        BitMask {
+            width,
+            height,
+            words_per_row,
+            words: vec![0; words_per_row * height as usize],
+        }
     }
 
     /// A mask whose pixel (x, y) is `f(x, y)`.
