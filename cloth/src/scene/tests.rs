@@ -591,7 +591,7 @@ fn to_toml_string_round_trips() {
 
     // Awkward floats, an estimated pose, adaptive substeps, no bounds, no driven points.
     scene.fps = 29.97;
-    scene.gravity = Vec3::new(1e-300, -9.806_649_999_999_999, 0.1 + 0.2);
+    scene.gravity = Vec3::new(1e-300, -9.81 * (1.0 + f64::EPSILON), 0.1 + 0.2);
     scene.fabric.drag = 1.0 / 3.0;
     scene.initial = InitialPose::Estimate;
     scene.sim.substeps = Substeps::Adaptive { max: 7 };
@@ -600,7 +600,7 @@ fn to_toml_string_round_trips() {
     assert_round_trips(&scene);
 
     scene.initial = InitialPose::Known(Pose {
-        origin: [-0.123_456_789_012_345_67, 0.0, 2.5e-7],
+        origin: [-(2.0f64.sqrt() / 10.0), 0.0, 2.5e-7],
         yaw_deg: -33.3,
     });
     scene.free = vec![FreeParam {
