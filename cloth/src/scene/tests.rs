@@ -663,3 +663,47 @@ fn results_serialise_as_the_format_shows() {
     let back: RunResult = serde_json::from_str(&text).expect("reads back");
     assert_eq!(back, result);
 }
+
+mod round_trip {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    fn finite() -> impl Strategy<Value = f64> {
+        prop::num::f64::NORMAL | prop::num::f64::SUBNORMAL | prop::num::f64::ZERO
+    }
+
+    proptest! {
+        #[test]
+        fn any_valid_values_round_trip(
+            fps in 1e-3..1e4f64,
+            gravity in [finite(), finite(), finite()],
+            x in -0.5..0.5f64,
+            z in -0.5..0.5f64,
+            yaw_deg in -720.0..720.0f64,
+            drag in 0.0..1e3f64,
+            (min, width) in (1e-9..1e3f64, 1e-9..1e6f64),
+            log in any::<bool>(),
+            substeps in prop_oneof![
+                (1u32..100).prop_map(Substeps::Fixed),
+                (1u32..1000).prop_map(|max| Substeps::Adaptive { max }),
+            ],
+            cg_tolerance in 1e-12..1.0f64,
+        ) {
+            let mut scene = parse(FIXTURE).expect("valid");
+            scene.fps = fps;
+            scene.gravity = Vec3::from(gravity);
+            scene.initial = InitialPose::Known(Pose { origin: [x, 0.0, z], yaw_deg });
+            scene.fabric.drag = drag;
+            scene.free[0].min = min;
+            scene.free[0].max = min + width;
+            scene.free[0].log = log;
+            scene.sim.substeps = substeps;
+            scene.sim.cg_tolerance = cg_tolerance;
+            prop_assume!(scene.free[0].min < scene.free[0].max);
+            let text = scene.to_toml_string();
+            let back = parse(&text).map_err(|e| TestCaseError::fail(format!("{e}\n{text}")))?;
+            prop_assert_eq!(back, scene);
+        }
+    }
+}
