@@ -95,12 +95,23 @@ pub fn read_truth_driven(path: &Path) -> Result<Vec<Vec<Vec3>>, SceneError> {
         .into_iter()
         .enumerate()
         .map(|(frame, row)| {
-            row.into_iter()
-                .collect::<Option<Vec<Vec3>>>()
-                .ok_or(SceneError::MissingFrame {
+            let frame = frame as u32;
+            if row.iter().all(Option::is_none) {
+                return Err(SceneError::MissingFrame {
                     path: path.to_path_buf(),
-                    frame: frame as u32,
+                    frame,
+                });
+            }
+            row.into_iter()
+                .enumerate()
+                .map(|(index, p)| {
+                    p.ok_or(SceneError::MissingSample {
+                        path: path.to_path_buf(),
+                        frame,
+                        index,
+                    })
                 })
+                .collect()
         })
         .collect()
 }

@@ -222,6 +222,13 @@ pub enum SceneError {
     /// A per-frame table (trajectory, truth) that lacks a frame the scene uses.
     #[error("{}: frame {frame} is missing", path.display())]
     MissingFrame { path: PathBuf, frame: u32 },
+    /// A truth table with a frame that lacks one driven point's row.
+    #[error("{}: frame {frame} has no row for driven point {index}", path.display())]
+    MissingSample {
+        path: PathBuf,
+        frame: u32,
+        index: usize,
+    },
     /// A value in a per-frame table that is NaN or infinite.
     #[error("{}:{line}: frame {frame}: value is not finite", path.display())]
     NonFiniteSample {
