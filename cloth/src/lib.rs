@@ -9,9 +9,6 @@
 //!
 //! Everything here is deterministic and synchronous.
 
-// One main type per file, named after it, gives `camera/camera.rs` and `scene/scene.rs`.
-#![allow(clippy::module_inception)]
-
 pub mod camera;
 pub mod dynamics;
 pub mod io;

@@ -35,6 +35,7 @@ mod driven_point;
 mod error;
 mod free_param;
 mod result;
+#[allow(clippy::module_inception)] // one main type per file, named after it
 mod scene;
 mod scene_camera;
 mod scene_data;
