@@ -369,6 +369,8 @@ impl Validator<'_> {
                 CameraError::SingularK => "K",
                 CameraError::NotRotation { .. } => "R",
                 CameraError::ImageSize { .. } => "image_size",
+                // Only `Camera::look_at` builds this, never a scene file; name the pose.
+                _ => "R",
             };
             let field = field(name);
             SceneError::InvalidCamera {
