@@ -14,5 +14,7 @@ pub mod dynamics;
 pub mod io;
 pub mod math;
 pub mod model;
+pub mod pipeline;
 pub mod raster;
 pub mod scene;
+pub mod synth;

@@ -1,0 +1,7 @@
+//! Runs a scene: its cloth forward through the frames, and the silhouettes scored per camera.
+
+mod forward;
+mod scorer;
+
+pub use forward::{render_masks, simulate_frames, ForwardRun};
+pub use scorer::{fit_error, CameraFrameScore, FrameScorer};
