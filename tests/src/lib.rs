@@ -1,1 +1,102 @@
-//! End-to-end tests of the clothfit binaries live in `tests/`.
+//! Harness for end-to-end tests: runs the `clothfit` binary built next to the test executable
+//! (`cargo test` builds it, because the `cli` package has integration tests of its own) in
+//! temporary directories.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `clothfit` binary of the current build profile.
+pub fn clothfit_bin() -> PathBuf {
+    // Test executables live in target/<profile>/deps; binaries one level up.
+    let exe = std::env::current_exe().expect("test executable path");
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile> directory");
+    let bin = dir.join(format!("clothfit{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        bin.exists(),
+        "{} is missing: run the workspace tests (`cargo test --workspace`), which build it",
+        bin.display()
+    );
+    bin
+}
+
+/// The result of one run of the binary.
+pub struct Run {
+    pub output: Output,
+}
+
+impl Run {
+    pub fn stdout(&self) -> String {
+        String::from_utf8_lossy(&self.output.stdout).into_owned()
+    }
+
+    pub fn stderr(&self) -> String {
+        String::from_utf8_lossy(&self.output.stderr).into_owned()
+    }
+
+    /// Panics with both streams unless the run succeeded.
+    pub fn success(self) -> Run {
+        assert!(
+            self.output.status.success(),
+            "clothfit failed ({}):\nstdout:\n{}\nstderr:\n{}",
+            self.output.status,
+            self.stdout(),
+            self.stderr()
+        );
+        self
+    }
+
+    /// Panics unless the run failed with a message containing `needle` on stderr.
+    pub fn failure_mentioning(self, needle: &str) -> Run {
+        assert!(
+            !self.output.status.success(),
+            "clothfit unexpectedly succeeded:\n{}",
+            self.stdout()
+        );
+        assert!(
+            self.stderr().contains(needle),
+            "stderr lacks `{needle}`:\n{}",
+            self.stderr()
+        );
+        self
+    }
+}
+
+/// Runs `clothfit ARGS…` with logs kept to warnings.
+pub fn clothfit(args: &[&str]) -> Run {
+    let output = Command::new(clothfit_bin())
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("clothfit runs");
+    Run { output }
+}
+
+/// Writes a small lift-corner scene (10×10 particles, `frames` frames, 320×240 images) into
+/// `dir` and returns its path as a string.
+pub fn small_scene(dir: &Path, frames: u32) -> String {
+    let path = dir.join("scene");
+    let p = path.to_str().expect("utf-8 temp path").to_string();
+    let frames = frames.to_string();
+    clothfit(&[
+        "synth",
+        "--out",
+        &p,
+        "--resolution",
+        "10",
+        "--frames",
+        &frames,
+        "--size",
+        "320,240",
+    ])
+    .success();
+    p
+}
+
+/// Reads a `result.json` as loose JSON.
+pub fn read_result(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json written");
+    serde_json::from_str(&text).expect("result.json is JSON")
+}

@@ -124,7 +124,7 @@ fn cameras((width, height): (u32, u32)) -> Result<Vec<SceneCamera>, CameraError>
         .into_iter()
         .map(|(name, azimuth_deg, dist, usage)| {
             let (s, c) = (azimuth_deg as Real).to_radians().sin_cos();
-            let eye = TARGET + Vec3::new(2.4 * c, 1.5, 2.4 * s);
+            let eye = TARGET + Vec3::new(1.7 * c, 1.2, 1.7 * s);
             let camera = Camera::look_at(k, dist, &eye, &TARGET, &Vec3::y(), width, height)?;
             Ok(SceneCamera {
                 name: name.to_string(),

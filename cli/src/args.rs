@@ -1,0 +1,144 @@
+//! Command-line flags, kept apart from the validated settings they become.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Fit a mass-spring cloth simulation to multi-camera silhouettes.
+#[derive(Debug, Parser)]
+#[command(name = "clothfit", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+    /// Log format on stderr (levels via RUST_LOG, default info).
+    #[arg(long, global = true, value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    Text,
+    Json,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Write a synthetic scene with ground truth.
+    Synth(SynthArgs),
+    /// Simulate a scene forward with given fabric and driven points, and score it.
+    Simulate(SimulateArgs),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Preset {
+    /// A cloth lifted at one corner, swung and lowered across itself.
+    LiftCorner,
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Which synthetic scene.
+    #[arg(long, value_enum, default_value_t = Preset::LiftCorner)]
+    pub preset: Preset,
+    /// Directory to write the scene to (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Particles along each side of the cloth.
+    #[arg(long, default_value_t = 20)]
+    pub resolution: usize,
+    /// Number of frames (25 fps).
+    #[arg(long, default_value_t = 100)]
+    pub frames: u32,
+    /// Seed of the corner path's variation.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Image size as WIDTH,HEIGHT.
+    #[arg(long, default_value = "640,480", value_parser = parse_size)]
+    pub size: (u32, u32),
+}
+
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Scene directory (holding scene.toml).
+    pub scene: PathBuf,
+    /// Directory to write the result to (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Fabric parameters: `truth` (the scene's truth/fabric.toml) or NAME=VALUE pairs separated
+    /// by commas (e.g. `stretch=800,bend=0.02`) over the scene's [fabric] values.
+    #[arg(long)]
+    pub fabric: Option<String>,
+    /// Driven-point motion: `truth` (truth/driven.csv) or a CSV path (frame,index,x,y,z).
+    /// Default: the scene's own trajectories.
+    #[arg(long)]
+    pub driven: Option<String>,
+}
+
+/// Parses `W,H` with both at least 1.
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text
+        .split_once(',')
+        .ok_or_else(|| format!("expected WIDTH,HEIGHT, got `{text}`"))?;
+    let parse = |s: &str| -> Result<u32, String> {
+        match s.trim().parse::<u32>() {
+            Ok(v) if v >= 1 => Ok(v),
+            _ => Err(format!("`{s}` is not a positive pixel count")),
+        }
+    };
+    Ok((parse(w)?, parse(h)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("clothfit").chain(args.iter().copied()))
+    }
+
+    #[test]
+    fn synth_defaults() {
+        let Command::Synth(s) = parse(&["synth", "--out", "d"]).unwrap().command else {
+            panic!("not synth")
+        };
+        assert_eq!(
+            (s.resolution, s.frames, s.seed, s.size),
+            (20, 100, 1, (640, 480))
+        );
+        assert_eq!(s.preset, Preset::LiftCorner);
+    }
+
+    #[test]
+    fn synth_size_is_checked() {
+        let Command::Synth(s) = parse(&["synth", "--out", "d", "--size", "320,240"])
+            .unwrap()
+            .command
+        else {
+            panic!("not synth")
+        };
+        assert_eq!(s.size, (320, 240));
+        assert!(parse(&["synth", "--out", "d", "--size", "320x240"]).is_err());
+        assert!(parse(&["synth", "--out", "d", "--size", "0,240"]).is_err());
+        assert!(parse(&["synth", "--out", "d", "--preset", "drop"]).is_err());
+    }
+
+    #[test]
+    fn simulate_takes_a_scene_and_options() {
+        let cli = parse(&[
+            "simulate", "s", "--out", "o", "--fabric", "bend=0.1", "--driven", "truth",
+        ]);
+        let Command::Simulate(s) = cli.unwrap().command else {
+            panic!("not simulate")
+        };
+        assert_eq!(s.scene, PathBuf::from("s"));
+        assert_eq!(s.fabric.as_deref(), Some("bend=0.1"));
+        assert_eq!(s.driven.as_deref(), Some("truth"));
+        assert!(parse(&["simulate", "s"]).is_err(), "--out is required");
+    }
+
+    #[test]
+    fn log_format_is_global() {
+        let cli = parse(&["synth", "--out", "d", "--log-format", "json"]).unwrap();
+        assert_eq!(cli.log_format, LogFormat::Json);
+    }
+}

@@ -1,0 +1,4 @@
+//! One module per subcommand, each with a `run`.
+
+pub mod simulate;
+pub mod synth;

@@ -1,0 +1,76 @@
+//! `clothfit synth`: writes a synthetic scene with its ground truth.
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use clothfit_cloth::io::{
+    load_scene, mask_path, write_mask_png, write_obj, write_scene, write_truth_driven,
+    write_truth_fabric, SCENE_FILE,
+};
+use clothfit_cloth::pipeline::{render_masks, simulate_frames};
+use clothfit_cloth::scene::{InitialPose, Scene};
+use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+use tracing::info;
+
+use crate::args::{Preset, SynthArgs};
+use crate::output::mesh_path;
+
+pub fn run(args: &SynthArgs) -> Result<()> {
+    let Preset::LiftCorner = args.preset;
+    let params = LiftCornerParams {
+        resolution: args.resolution,
+        frames: args.frames,
+        seed: args.seed,
+        image_size: args.size,
+        ..LiftCornerParams::default()
+    };
+    anyhow::ensure!(params.resolution >= 2, "--resolution must be at least 2");
+    anyhow::ensure!(params.frames >= 1, "--frames must be at least 1");
+    let synth = lift_corner(&params).context("building the synthetic cameras")?;
+    let dir = &args.out;
+    write_scene(dir, &synth.scene)?;
+    // Simulate the scene as read back from disk, so that `simulate` on it repeats this run
+    // bit for bit.
+    let scene = reread(dir)?;
+    let InitialPose::Known(pose) = scene.initial else {
+        unreachable!("the preset always knows its pose")
+    };
+    let frames = simulate_frames(&scene, &synth.fabric, &pose, &synth.driven)
+        .context("simulating the synthetic scene")?;
+    let masks = render_masks(&scene, &frames);
+    for (camera, camera_masks) in scene.cameras.iter().zip(&masks) {
+        for (frame, mask) in camera_masks.iter().enumerate() {
+            write_mask_png(&mask_path(dir, &camera.name, frame as u32), mask)?;
+        }
+    }
+    let truth = dir.join("truth");
+    write_truth_fabric(&truth.join("fabric.toml"), &synth.fabric)?;
+    write_truth_driven(&truth.join("driven.csv"), &synth.driven)?;
+    let triangles = scene.grid.triangles();
+    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
+    for (frame, positions) in frames.iter().enumerate() {
+        write_obj(
+            &mesh_path(&truth, frame as u32),
+            positions,
+            Some(&uvs),
+            &triangles,
+        )?;
+    }
+    // The scene must load as any other would: this catches, e.g., a camera that misses the cloth.
+    load_scene(dir).context("checking the written scene")?;
+    info!(dir = %dir.display(), frames = scene.frames, cameras = scene.cameras.len(), "scene written");
+    println!(
+        "wrote {} ({} frames, {} cameras)",
+        dir.display(),
+        scene.frames,
+        scene.cameras.len()
+    );
+    Ok(())
+}
+
+fn reread(dir: &Path) -> Result<Scene> {
+    let file = dir.join(SCENE_FILE);
+    let text =
+        std::fs::read_to_string(&file).with_context(|| format!("reading {}", file.display()))?;
+    Ok(Scene::from_toml_str(&text, &file)?)
+}
