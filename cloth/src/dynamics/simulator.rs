@@ -14,7 +14,7 @@ const CONTACT_HEIGHT: Real = 1.0e-9;
 /// Adaptive stepping halves a step whose largest strain grows by more than this.
 const ADAPTIVE_STRAIN_GROWTH: Real = 0.05;
 /// Newton iterations after the linearised step, at most.
-const MAX_NEWTON_ITERATIONS: usize = 8;
+const MAX_NEWTON_ITERATIONS: usize = 16;
 /// Newton iterations start only when a step stretches its most strained spring by more than
 /// this: the signature of a linearisation that failed. Other steps take none.
 const NEWTON_STRAIN_GROWTH: Real = 0.02;
@@ -298,6 +298,8 @@ impl Simulator {
             }
             self.counters.newton_iterations += 1;
             converged &= self.solve(Unknown::Correction);
+            // Contacts the corrected step pulls off the ground are free in the next iteration.
+            self.release_adhesive_contacts(h);
         }
         self.apply_friction();
         self.integrate(h);

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Installs what building clothfit needs and is missing, on Debian or Ubuntu.
+# Safe to run again: it only installs what is not there.
+set -euo pipefail
+
+need_apt=()
+command -v cc >/dev/null 2>&1 || need_apt+=(build-essential)
+command -v pkg-config >/dev/null 2>&1 || need_apt+=(pkg-config)
+command -v cargo >/dev/null 2>&1 || need_apt+=(cargo rustc)
+
+if ((${#need_apt[@]})); then
+    sudo=""
+    if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
+    echo "setup: installing ${need_apt[*]}" >&2
+    $sudo apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq "${need_apt[@]}" >/dev/null
+fi
+
+# The workspace needs a recent toolchain (see rust-version in Cargo.toml).
+required="1.85"
+have="$(rustc --version | awk '{print $2}')"
+if [ "$(printf '%s\n%s\n' "$required" "$have" | sort -V | head -n1)" != "$required" ]; then
+    echo "setup: rustc $have is older than $required; install a newer toolchain (e.g. rustup)" >&2
+    exit 1
+fi
