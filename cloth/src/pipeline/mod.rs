@@ -1,7 +1,9 @@
 //! Runs a scene: its cloth forward through the frames, and the silhouettes scored per camera.
 
 mod forward;
+mod frame_evaluator;
 mod scorer;
 
 pub use forward::{render_masks, simulate_frames, ForwardRun};
-pub use scorer::{fit_error, CameraFrameScore, FrameScorer};
+pub use frame_evaluator::{EvaluationError, FrameEvaluator};
+pub use scorer::{fit_error, CameraFrameScore, FrameScorer, Observations};

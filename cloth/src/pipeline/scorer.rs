@@ -1,16 +1,63 @@
+use std::sync::Arc;
+
+use crate::camera::Camera;
 use crate::math::{Real, Vec3};
 use crate::raster::{BitMask, MaskScore, ObservedMask, RasterError, SilhouetteRenderer};
 use crate::scene::{CameraUse, SceneData};
 
+/// A scene's cameras and observed silhouettes, prepared for scoring (bounding boxes and areas
+/// precomputed) and shared between scorers.
+#[derive(Debug)]
+pub struct Observations {
+    triangles: Vec<[u32; 3]>,
+    cameras: Vec<Camera>,
+    usage: Vec<CameraUse>,
+    /// `masks[camera][frame]`.
+    masks: Vec<Vec<ObservedMask>>,
+}
+
+impl Observations {
+    /// Prepares `data`'s masks.
+    pub fn new(data: &SceneData) -> Observations {
+        let scene = &data.scene;
+        Observations {
+            triangles: scene.grid.triangles(),
+            cameras: scene.cameras.iter().map(|c| c.camera.clone()).collect(),
+            usage: scene.cameras.iter().map(|c| c.usage).collect(),
+            masks: data
+                .masks
+                .iter()
+                .map(|frames| frames.iter().cloned().map(ObservedMask::new).collect())
+                .collect(),
+        }
+    }
+
+    /// Indices of the cameras the fit uses.
+    pub fn fit_cameras(&self) -> impl Iterator<Item = usize> + '_ {
+        self.usage
+            .iter()
+            .enumerate()
+            .filter(|(_, u)| **u == CameraUse::Fit)
+            .map(|(c, _)| c)
+    }
+
+    /// Number of cameras.
+    pub fn cameras(&self) -> usize {
+        self.cameras.len()
+    }
+
+    /// The observed silhouette of `camera` at `frame`.
+    pub fn observed(&self, camera: usize, frame: u32) -> &ObservedMask {
+        &self.masks[camera][frame as usize]
+    }
+}
+
 /// Scores simulated cloth against a scene's observed silhouettes: renders the mesh through each
-/// camera and compares it with that camera's mask, inside their bounding boxes only.
+/// camera and compares it with that camera's mask, inside their bounding boxes only. Each
+/// scorer owns its render buffers; clones share the observations.
 #[derive(Clone, Debug)]
 pub struct FrameScorer {
-    triangles: Vec<[u32; 3]>,
-    /// `observed[camera][frame]`.
-    observed: Vec<Vec<ObservedMask>>,
-    usage: Vec<CameraUse>,
-    cameras: Vec<crate::camera::Camera>,
+    observations: Arc<Observations>,
     renderer: SilhouetteRenderer,
 }
 
@@ -26,23 +73,25 @@ pub struct CameraFrameScore {
 impl FrameScorer {
     /// A scorer for `data`'s cameras and masks.
     pub fn new(data: &SceneData) -> FrameScorer {
-        let scene = &data.scene;
+        FrameScorer::shared(Arc::new(Observations::new(data)))
+    }
+
+    /// A scorer over observations prepared once.
+    pub fn shared(observations: Arc<Observations>) -> FrameScorer {
         FrameScorer {
-            triangles: scene.grid.triangles(),
-            observed: data
-                .masks
-                .iter()
-                .map(|frames| frames.iter().cloned().map(ObservedMask::new).collect())
-                .collect(),
-            usage: scene.cameras.iter().map(|c| c.usage).collect(),
-            cameras: scene.cameras.iter().map(|c| c.camera.clone()).collect(),
+            observations,
             renderer: SilhouetteRenderer::new(),
         }
     }
 
+    /// The observations scored against.
+    pub fn observations(&self) -> &Arc<Observations> {
+        &self.observations
+    }
+
     /// The mesh's triangles.
     pub fn triangles(&self) -> &[[u32; 3]] {
-        &self.triangles
+        &self.observations.triangles
     }
 
     /// Scores `positions` at `frame` in every camera, in scene order.
@@ -51,9 +100,22 @@ impl FrameScorer {
         frame: u32,
         positions: &[Vec3],
     ) -> Result<Vec<CameraFrameScore>, RasterError> {
-        (0..self.cameras.len())
+        (0..self.observations.cameras())
             .map(|c| self.score_camera(c, frame, positions))
             .collect()
+    }
+
+    /// The fit error of `positions` at `frame`: normalised XOR summed over the fit cameras only
+    /// (validation cameras are not even rendered).
+    pub fn fit_error(&mut self, frame: u32, positions: &[Vec3]) -> Result<Real, RasterError> {
+        let observations = Arc::clone(&self.observations);
+        observations
+            .fit_cameras()
+            .map(|c| {
+                self.score_camera(c, frame, positions)
+                    .map(|s| s.normalised_xor)
+            })
+            .sum()
     }
 
     /// Scores `positions` at `frame` in camera `camera`.
@@ -63,29 +125,26 @@ impl FrameScorer {
         frame: u32,
         positions: &[Vec3],
     ) -> Result<CameraFrameScore, RasterError> {
-        let observed = &self.observed[camera][frame as usize];
+        let obs = &self.observations;
+        let observed = obs.observed(camera, frame);
         let (mask, bbox) = self
             .renderer
-            .render(&self.cameras[camera], positions, &self.triangles);
+            .render(&obs.cameras[camera], positions, &obs.triangles);
         let score = observed.score(mask, &bbox)?;
         Ok(CameraFrameScore {
             score,
             normalised_xor: score.normalised_xor(observed.area()),
-            usage: self.usage[camera],
+            usage: obs.usage[camera],
         })
     }
 
     /// Renders `positions` through camera `camera` into a fresh full mask.
     pub fn render(&mut self, camera: usize, positions: &[Vec3]) -> BitMask {
+        let obs = &self.observations;
         self.renderer
-            .render(&self.cameras[camera], positions, &self.triangles)
+            .render(&obs.cameras[camera], positions, &obs.triangles)
             .0
             .clone()
-    }
-
-    /// The observed silhouette of `camera` at `frame`.
-    pub fn observed(&self, camera: usize, frame: u32) -> &ObservedMask {
-        &self.observed[camera][frame as usize]
     }
 }
 

@@ -1,0 +1,68 @@
+use std::sync::Arc;
+
+use crate::dynamics::{ClothState, SimError};
+use crate::math::{Real, Vec3};
+use crate::model::{Fabric, Pose};
+use crate::raster::RasterError;
+use crate::scene::Scene;
+
+use super::{ForwardRun, FrameScorer, Observations};
+
+/// Why a candidate could not be scored.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum EvaluationError {
+    #[error(transparent)]
+    Simulation(#[from] SimError),
+    #[error(transparent)]
+    Raster(#[from] RasterError),
+}
+
+/// The inner fit's unit of work: simulate one frame from a given state with candidate driven
+/// targets and score the result in the fit cameras. One per thread; clones share the
+/// observations.
+#[derive(Clone, Debug)]
+pub struct FrameEvaluator {
+    run: ForwardRun,
+    scorer: FrameScorer,
+}
+
+impl FrameEvaluator {
+    /// An evaluator for `scene` made of `fabric`.
+    pub fn new(scene: &Scene, fabric: &Fabric, observations: Arc<Observations>) -> FrameEvaluator {
+        FrameEvaluator {
+            run: ForwardRun::new(scene, fabric, &Pose::default()),
+            scorer: FrameScorer::shared(observations),
+        }
+    }
+
+    /// Simulates from `start` (the state at frame `frame − 1`) to `frame` with the driven
+    /// points at `targets`, and returns the fit error there. The reached state is then
+    /// [`FrameEvaluator::state`].
+    pub fn evaluate(
+        &mut self,
+        frame: u32,
+        start: &ClothState,
+        targets: &[Vec3],
+    ) -> Result<Real, EvaluationError> {
+        self.run.restore(frame.saturating_sub(1), start);
+        self.run.advance(targets)?;
+        Ok(self.scorer.fit_error(frame, &self.run.state().positions)?)
+    }
+
+    /// The fit error of the flat cloth in `pose` at frame 0.
+    pub fn pose_error(&mut self, scene: &Scene, pose: &Pose) -> Result<Real, EvaluationError> {
+        let positions = scene.grid.flat_positions(pose);
+        Ok(self.scorer.fit_error(0, &positions)?)
+    }
+
+    /// The state the last evaluation reached.
+    pub fn state(&self) -> &ClothState {
+        self.run.state()
+    }
+
+    /// The scorer, for full per-camera scores of final results.
+    pub fn scorer(&mut self) -> &mut FrameScorer {
+        &mut self.scorer
+    }
+}
