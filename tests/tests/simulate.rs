@@ -41,6 +41,7 @@ fn simulating_the_truth_reproduces_every_mask_exactly() {
     // The outputs a user looks at are there.
     assert!(out.join("mesh/000029.obj").exists());
     assert!(out.join("masks/cam2/000029.png").exists());
+    assert!(out.join("overlay/cam0/000029.png").exists());
     // The validation camera is marked as such.
     assert_eq!(result["frames"][0]["cameras"]["cam2"]["use"], "validate");
 }

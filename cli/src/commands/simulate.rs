@@ -13,7 +13,7 @@ use tracing::info;
 
 use crate::args::SimulateArgs;
 use crate::fabric_spec;
-use crate::output::{mesh_path, write_result};
+use crate::output::{mesh_path, overlay_path, write_overlay, write_result};
 
 pub fn run(args: &SimulateArgs) -> Result<()> {
     let started = Instant::now();
@@ -37,10 +37,14 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
         let scores = scorer.score(frame, positions)?;
         let mut cameras = BTreeMap::new();
         for (c, (camera, s)) in scene.cameras.iter().zip(&scores).enumerate() {
-            write_mask_png(
-                &mask_path(out, &camera.name, frame),
-                &scorer.render(c, positions),
+            let simulated = scorer.render(c, positions);
+            let observed = scorer.observations().observed(c, frame).mask();
+            write_overlay(
+                &overlay_path(out, &camera.name, frame),
+                observed,
+                &simulated,
             )?;
+            write_mask_png(&mask_path(out, &camera.name, frame), &simulated)?;
             cameras.insert(
                 camera.name.clone(),
                 CameraScore {
