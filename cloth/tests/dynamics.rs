@@ -23,6 +23,17 @@ fn lift_corner(s: &mut Simulator, frames: usize) {
     }
 }
 
+/// Puts the simulated cloth at rest `height` metres above where it is.
+fn raise(s: &mut Simulator, height: Real) {
+    let lifted: Vec<Vec3> = s
+        .state()
+        .positions
+        .iter()
+        .map(|p| p + Vec3::new(0.0, height, 0.0))
+        .collect();
+    s.set_state(&ClothState::at_rest(lifted));
+}
+
 fn max_displacement(a: &[Vec3], b: &[Vec3]) -> Real {
     a.iter()
         .zip(b)
@@ -61,13 +72,7 @@ fn driven_point_reaches_its_target_exactly() {
 #[test]
 fn dropped_cloth_lands_and_stays_above_the_ground() {
     let mut s = sim(10, Fabric::default(), &[]);
-    let lifted: Vec<Vec3> = s
-        .state()
-        .positions
-        .iter()
-        .map(|p| p + Vec3::new(0.0, 1.0, 0.0))
-        .collect();
-    s.set_state(&ClothState::at_rest(lifted));
+    raise(&mut s, 1.0);
     let mut lowest = Real::INFINITY;
     for _ in 0..50 {
         s.advance_frame(DT, &[]).unwrap();
@@ -103,13 +108,7 @@ fn free_fall_follows_backward_euler() {
         ..Fabric::default()
     };
     let mut s = sim(6, fabric, &[]);
-    let lifted: Vec<Vec3> = s
-        .state()
-        .positions
-        .iter()
-        .map(|p| p + Vec3::new(0.0, 1.0, 0.0))
-        .collect();
-    s.set_state(&ClothState::at_rest(lifted));
+    raise(&mut s, 1.0);
     s.advance_frame(DT * 5.0, &[]).unwrap();
     let (h, k) = (DT * 5.0 / 4.0, 4.0);
     let expected = 1.0 - 9.81 * h * h * k * (k + 1.0) / 2.0;
@@ -170,13 +169,7 @@ fn air_drag_slows_a_fall() {
             },
             &[],
         );
-        let lifted: Vec<Vec3> = s
-            .state()
-            .positions
-            .iter()
-            .map(|p| p + Vec3::new(0.0, 2.0, 0.0))
-            .collect();
-        s.set_state(&ClothState::at_rest(lifted));
+        raise(&mut s, 2.0);
         s.advance_frame(0.3, &[]).unwrap();
         s.state().positions[0].y
     };

@@ -131,15 +131,18 @@ impl SpringSet {
                 0.5 * k * dl * dl
             })
             .sum();
-        let bends: Real = self
-            .bends
+        springs + self.bend_energy(x)
+    }
+
+    /// Bending energy of positions `x` alone, J.
+    pub fn bend_energy(&self, x: &[Vec3]) -> Real {
+        self.bends
             .iter()
             .zip(&self.bend_stiffness)
             .map(|(&[a, b, c], &k)| {
                 0.5 * k * (x[a as usize] - 2.0 * x[b as usize] + x[c as usize]).norm_squared()
             })
-            .sum();
-        springs + bends
+            .sum()
     }
 }
 
@@ -196,15 +199,7 @@ mod tests {
                     Vec3::new(radius * a.sin(), radius * (1.0 - a.cos()), p.z)
                 })
                 .collect();
-            let springs = SpringSet::new(&grid, &fabric);
-            let bend: Real = springs
-                .bends
-                .iter()
-                .zip(&springs.bend_stiffness)
-                .map(|(&[a, b, c], &k)| {
-                    0.5 * k * (x[a as usize] - 2.0 * x[b as usize] + x[c as usize]).norm_squared()
-                })
-                .sum();
+            let bend = SpringSet::new(&grid, &fabric).bend_energy(&x);
             assert!(
                 (bend / expected - 1.0).abs() < 0.01,
                 "n={n}: {bend} vs {expected}"
