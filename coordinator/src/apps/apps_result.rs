@@ -2,39 +2,7 @@
 
 use std::time::Duration;
 
-/// Why the search stopped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum StopReason {
-    /// Every step fell below the step tolerance: a (local) minimum to that resolution.
-    StepTolerance,
-    /// The evaluation budget ran out.
-    MaxEvaluations,
-    /// The best value reached the objective target.
-    ObjectiveTarget,
-}
-
-/// One point of the best-value-so-far curve.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HistoryEntry {
-    /// Evaluations finished when this value became the best (1 is the start point).
-    pub evaluation: u64,
-    /// Time since the search started.
-    pub elapsed: Duration,
-    /// The best value from then on.
-    pub best_value: f64,
-}
-
-/// A failed evaluation, kept so a caller can see where and why the objective failed.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FailedEvaluation {
-    /// Index of the finished evaluation (1 is the start point).
-    pub evaluation: u64,
-    /// The point, in user units.
-    pub x: Vec<f64>,
-    /// The reason the evaluator gave.
-    pub reason: String,
-}
+use super::{FailedEvaluation, HistoryEntry, StopReason};
 
 /// The outcome of a search.
 #[derive(Debug, Clone, PartialEq)]

@@ -92,6 +92,13 @@ impl AppsConfig {
         };
         non_negative("sufficient_decrease", self.sufficient_decrease)?;
         non_negative("cache_tolerance", self.cache_tolerance)?;
+        // A tolerance as large as a step would make trials "the same point" as their parent.
+        check(
+            "cache_tolerance",
+            self.cache_tolerance,
+            self.cache_tolerance < self.step_tolerance,
+            "a value below step_tolerance",
+        )?;
         if let Some(max) = self.max_evaluations {
             check(
                 "max_evaluations",

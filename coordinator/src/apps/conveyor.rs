@@ -20,8 +20,6 @@ pub(crate) enum Offer {
 
 /// A finished evaluation and the trials waiting on it.
 pub(crate) struct Completion {
-    /// Scaled coordinates.
-    pub(crate) point: Vec<f64>,
     /// User units, as the evaluator saw them.
     pub(crate) x: Vec<f64>,
     pub(crate) outcome: EvalOutcome,
@@ -121,9 +119,8 @@ impl<'a, E: Evaluator> Conveyor<'a, E> {
         // Every running future has an in-flight entry with its id, pushed together in `submit`.
         let at = self.in_flight.iter().position(|f| f.id == id)?;
         let flight = self.in_flight.swap_remove(at);
-        self.cache.insert(flight.point.clone(), outcome.clone());
+        self.cache.insert(flight.point, outcome.clone());
         Some(Completion {
-            point: flight.point,
             x: flight.x,
             outcome,
             waiters: flight.waiters,

@@ -204,7 +204,6 @@ impl<'a, E: Evaluator> Search<'a, E> {
                 reason: reason.clone(),
             });
         }
-        debug_assert_eq!(completion.x, self.scaling.to_unscaled(&completion.point));
     }
 
     fn apply(&mut self, trial: &Trial, outcome: &EvalOutcome) {
