@@ -4,6 +4,20 @@
 //! log10 for [`Variable::log10`]), so one step size and one tolerance fit all variables. Its
 //! pieces follow HOPSPACK: a `GssIterator` (best point, compass directions and their steps), a
 //! `Conveyor` (evaluations in flight, merged duplicates) and a `Cache` (evaluated points).
+//!
+//! The rules, per direction `±eᵢ` with step `Δ`:
+//! - a trial is `best ± Δ·eᵢ` clipped to the bounds; one fully blocked by a bound fails at once;
+//! - any returned trial with `f < f_best − α·Δ²` becomes the best, and every direction then
+//!   restarts with that trial's `Δ` (at least [`AppsConfig::minimum_step`]), as in HOPSPACK;
+//! - a failed trial whose parent is still the best scales its direction's step by `θ`
+//!   ([`AppsConfig::contraction`], 0.5); one from an older best is discarded; a direction
+//!   below the step tolerance stops generating;
+//! - failures and non-finite values never win; the search ends when every step is below the
+//!   tolerance, at the evaluation budget, or at the objective target.
+//!
+//! Asynchronous mode refills the conveyor after every result. Deterministic mode
+//! ([`AppsConfig::deterministic`]) generates a wave of trials, waits for all of them and folds
+//! them in generation order, so its answer does not depend on how fast evaluations return.
 
 mod apps_result;
 mod cache;
