@@ -27,6 +27,8 @@ pub enum Command {
     Synth(SynthArgs),
     /// Simulate a scene forward with given fabric and driven points, and score it.
     Simulate(SimulateArgs),
+    /// Fit the fabric parameters and the driven points' motion to a scene's silhouettes.
+    Fit(FitArgs),
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -72,6 +74,33 @@ pub struct SimulateArgs {
     /// Default: the scene's own trajectories.
     #[arg(long)]
     pub driven: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct FitArgs {
+    /// Scene directory (holding scene.toml).
+    pub scene: PathBuf,
+    /// Directory to write the result to (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Threads evaluating fabric candidates.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub threads: u32,
+    /// Fit only the first N frames.
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Most fabric candidates the outer search evaluates.
+    #[arg(long, default_value_t = 40)]
+    pub max_evaluations: u64,
+    /// Estimate the first pose from frame 0 even when the scene gives it.
+    #[arg(long)]
+    pub estimate_pose: bool,
+    /// Evaluate every fabric candidate to the end (no early abandonment).
+    #[arg(long)]
+    pub no_early_abandon: bool,
+    /// Start each frame's search where the points are, not where their motion predicts.
+    #[arg(long)]
+    pub no_warm_start: bool,
 }
 
 /// Parses `W,H` with both at least 1.
@@ -134,6 +163,34 @@ mod tests {
         assert_eq!(s.fabric.as_deref(), Some("bend=0.1"));
         assert_eq!(s.driven.as_deref(), Some("truth"));
         assert!(parse(&["simulate", "s"]).is_err(), "--out is required");
+    }
+
+    #[test]
+    fn fit_flags() {
+        let Command::Fit(f) = parse(&["fit", "s", "--out", "o"]).unwrap().command else {
+            panic!("not fit")
+        };
+        assert_eq!((f.threads, f.max_evaluations, f.frames), (2, 40, None));
+        assert!(!f.estimate_pose && !f.no_early_abandon && !f.no_warm_start);
+        let cli = parse(&[
+            "fit",
+            "s",
+            "--out",
+            "o",
+            "--threads",
+            "8",
+            "--frames",
+            "10",
+            "--no-early-abandon",
+        ]);
+        let Command::Fit(f) = cli.unwrap().command else {
+            panic!("not fit")
+        };
+        assert_eq!(
+            (f.threads, f.frames, f.no_early_abandon),
+            (8, Some(10), true)
+        );
+        assert!(parse(&["fit", "s", "--out", "o", "--threads", "0"]).is_err());
     }
 
     #[test]

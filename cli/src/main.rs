@@ -5,6 +5,8 @@ mod args;
 mod commands;
 mod fabric_spec;
 mod output;
+mod plots;
+mod run_writer;
 
 use std::process::ExitCode;
 
@@ -19,6 +21,7 @@ fn main() -> ExitCode {
     let outcome = match &cli.command {
         Command::Synth(a) => commands::synth::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
+        Command::Fit(a) => commands::fit::run(a),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

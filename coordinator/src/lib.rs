@@ -23,3 +23,4 @@
 //! ```
 
 pub mod apps;
+pub mod fit;

@@ -1,4 +1,5 @@
 //! One module per subcommand, each with a `run`.
 
+pub mod fit;
 pub mod simulate;
 pub mod synth;

@@ -1,19 +1,18 @@
 //! `clothfit simulate`: a forward run with given fabric and driven motion, scored per camera.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use clothfit_cloth::io::{load_scene, mask_path, read_truth_driven, write_mask_png, write_obj};
+use clothfit_cloth::io::{load_scene, read_truth_driven};
 use clothfit_cloth::math::Vec3;
-use clothfit_cloth::pipeline::{fit_error, simulate_frames, FrameScorer};
-use clothfit_cloth::scene::{CameraScore, FrameResult, InitialPose, RunResult, SceneData};
+use clothfit_cloth::pipeline::simulate_frames;
+use clothfit_cloth::scene::{InitialPose, SceneData};
 use tracing::info;
 
 use crate::args::SimulateArgs;
 use crate::fabric_spec;
-use crate::output::{mesh_path, overlay_path, write_overlay, write_result};
+use crate::run_writer::{print_summary, write_run, RunFrames};
 
 pub fn run(args: &SimulateArgs) -> Result<()> {
     let started = Instant::now();
@@ -27,61 +26,18 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             args.scene.join("scene.toml").display()
         );
     };
-    let frames = simulate_frames(scene, &fabric, &pose, &driven).context("simulating")?;
-    let mut scorer = FrameScorer::new(&data);
-    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
-    let out = &args.out;
-    let mut results = Vec::with_capacity(frames.len());
-    for (frame, positions) in frames.iter().enumerate() {
-        let frame = frame as u32;
-        let scores = scorer.score(frame, positions)?;
-        let mut cameras = BTreeMap::new();
-        for (c, (camera, s)) in scene.cameras.iter().zip(&scores).enumerate() {
-            let simulated = scorer.render(c, positions);
-            let observed = scorer.observations().observed(c, frame).mask();
-            write_overlay(
-                &overlay_path(out, &camera.name, frame),
-                observed,
-                &simulated,
-            )?;
-            write_mask_png(&mask_path(out, &camera.name, frame), &simulated)?;
-            cameras.insert(
-                camera.name.clone(),
-                CameraScore {
-                    xor: s.normalised_xor,
-                    iou: s.score.iou(),
-                    usage: s.usage,
-                },
-            );
-        }
-        write_obj(
-            &mesh_path(out, frame),
-            positions,
-            Some(&uvs),
-            scorer.triangles(),
-        )?;
-        results.push(FrameResult {
-            frame,
-            driven: driven[frame as usize]
-                .iter()
-                .map(|p| [p.x, p.y, p.z])
-                .collect(),
-            error: fit_error(&scores),
-            cameras,
-        });
-    }
-    let result = RunResult {
-        scene: scene.name.clone(),
+    let positions = simulate_frames(scene, &fabric, &pose, &driven).context("simulating")?;
+    let run = RunFrames {
         fabric,
-        initial_pose: pose,
-        total_error: results.iter().map(|f| f.error).sum(),
-        frames: results,
+        pose,
+        driven: &driven,
+        positions: &positions,
         evaluations: 1,
         wall_seconds: started.elapsed().as_secs_f64(),
         workers: 1,
     };
-    write_result(out, &result)?;
-    info!(out = %out.display(), total_error = result.total_error, "simulation written");
+    let result = write_run(&args.out, &data, &run)?;
+    info!(out = %args.out.display(), total_error = result.total_error, "simulation written");
     print_summary(&result);
     Ok(())
 }
@@ -131,27 +87,4 @@ fn driven_motion(spec: Option<&str>, data: &SceneData, scene_dir: &Path) -> Resu
         );
     }
     Ok(frames)
-}
-
-fn print_summary(result: &RunResult) {
-    println!(
-        "{}: {} frames, total error {:.6}",
-        result.scene,
-        result.frames.len(),
-        result.total_error
-    );
-    let Some(first) = result.frames.first() else {
-        return;
-    };
-    for name in first.cameras.keys() {
-        let ious: Vec<f64> = result.frames.iter().map(|f| f.cameras[name].iou).collect();
-        let mean = ious.iter().sum::<f64>() / ious.len() as f64;
-        let min = ious.iter().copied().fold(f64::INFINITY, f64::min);
-        let usage = if first.cameras[name].usage.is_fit() {
-            "fit"
-        } else {
-            "validate"
-        };
-        println!("  {name} ({usage}): IoU mean {mean:.6}, min {min:.6}");
-    }
 }

@@ -1,0 +1,223 @@
+//! `clothfit fit`: the two-layer fit on this machine, written as a result directory.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use clothfit_cloth::io::{load_scene, read_obj, read_truth_driven, read_truth_fabric};
+use clothfit_cloth::scene::{CameraUse, InitialPose, RunResult, SceneData};
+use clothfit_coordinator::fit::{fit, FitConfig, FitOutcome, InnerConfig};
+use indicatif::{ProgressBar, ProgressStyle};
+use tracing::{info, warn};
+
+use crate::args::FitArgs;
+use crate::output::mesh_path;
+use crate::plots::{error_per_frame, line_plot, Series};
+use crate::run_writer::{print_summary, write_run, RunFrames};
+
+pub fn run(args: &FitArgs) -> Result<()> {
+    let mut data = load_scene(&args.scene)?;
+    if args.estimate_pose {
+        data.scene.initial = InitialPose::Estimate;
+    }
+    let config = FitConfig {
+        threads: args.threads as usize,
+        frames: args.frames,
+        early_abandon: !args.no_early_abandon,
+        inner: InnerConfig {
+            warm_start: !args.no_warm_start,
+            ..InnerConfig::default()
+        },
+        ..FitConfig::default()
+    };
+    let config = FitConfig {
+        outer: clothfit_coordinator::apps::AppsConfig {
+            max_evaluations: Some(args.max_evaluations),
+            ..config.outer.clone()
+        },
+        ..config
+    };
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let cancel = Arc::clone(&cancel);
+        // A second handler cannot be installed in one process; the fit still runs without it.
+        if let Err(e) = ctrlc::set_handler(move || cancel.store(true, Ordering::Relaxed)) {
+            warn!("Ctrl-C will not stop the fit cleanly: {e}");
+        }
+    }
+    let bar = ProgressBar::new(args.max_evaluations);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} fabric candidates, best {msg} (ETA {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.enable_steady_tick(Duration::from_millis(500));
+    let progress = {
+        let bar = bar.clone();
+        move |p: &clothfit_coordinator::apps::Progress| {
+            bar.set_position(p.evaluations);
+            if let Some(best) = p.best_value {
+                bar.set_message(format!("{best:.4}"));
+            }
+        }
+    };
+    let outcome = fit(&data, &config, progress, Arc::clone(&cancel)).context("fitting")?;
+    bar.finish_and_clear();
+    if outcome.cancelled {
+        warn!("cancelled: writing the best result found so far");
+    }
+    let run = RunFrames {
+        fabric: outcome.fabric,
+        pose: outcome.pose,
+        driven: &outcome.best.driven,
+        positions: &outcome.best.positions,
+        evaluations: outcome.outer_evaluations,
+        wall_seconds: outcome.wall.as_secs_f64(),
+        workers: config.threads as u32,
+    };
+    let result = write_run(&args.out, &data, &run)?;
+    write_plots(&args.out, &result, &outcome);
+    info!(
+        out = %args.out.display(),
+        outer = outcome.outer_evaluations,
+        abandoned = outcome.abandoned,
+        inner = outcome.inner_evaluations,
+        wall_s = outcome.wall.as_secs_f64(),
+        "fit written"
+    );
+    print_summary(&result);
+    println!(
+        "fabric: {}",
+        data.scene
+            .free
+            .iter()
+            .map(|f| format!("{} = {:.5}", f.param.name(), outcome.fabric.get(f.param)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!(
+        "{} fabric candidates ({} stopped early), {} one-frame simulations, {:.1} s",
+        outcome.outer_evaluations,
+        outcome.abandoned,
+        outcome.inner_evaluations,
+        outcome.wall.as_secs_f64()
+    );
+    if let Some(report) = truth_report(&args.scene, &data, &result, &outcome) {
+        println!("{report}");
+    }
+    Ok(())
+}
+
+fn write_plots(out: &Path, result: &RunResult, outcome: &FitOutcome) {
+    let progress = |x: fn(&clothfit_coordinator::apps::HistoryEntry) -> f64| Series {
+        name: "best outer error".into(),
+        points: outcome
+            .history
+            .iter()
+            .map(|h| (x(h), h.best_value))
+            .collect(),
+    };
+    let plots = [
+        error_per_frame(out, result),
+        line_plot(
+            &out.join("plots/progress_evaluations.png"),
+            "Fit progress",
+            "fabric candidates evaluated",
+            "best total error",
+            &[progress(|h| h.evaluation as f64)],
+        ),
+        line_plot(
+            &out.join("plots/progress_time.png"),
+            "Fit progress",
+            "wall time (s)",
+            "best total error",
+            &[progress(|h| h.elapsed.as_secs_f64())],
+        ),
+    ];
+    for p in plots {
+        if let Err(e) = p {
+            warn!("plot not written: {e:#}");
+        }
+    }
+}
+
+/// Accuracy against a synthetic scene's truth, when it has one.
+fn truth_report(
+    scene_dir: &Path,
+    data: &SceneData,
+    result: &RunResult,
+    outcome: &FitOutcome,
+) -> Option<String> {
+    let truth = scene_dir.join("truth");
+    let fabric = read_truth_fabric(&truth.join("fabric.toml")).ok()?;
+    let driven = read_truth_driven(&truth.join("driven.csv")).ok()?;
+    let mut lines = Vec::new();
+    for f in &data.scene.free {
+        let (found, true_value) = (outcome.fabric.get(f.param), fabric.get(f.param));
+        lines.push(format!(
+            "  {}: {:.5} (truth {:.5}, {:+.1} %)",
+            f.param.name(),
+            found,
+            true_value,
+            100.0 * (found / true_value - 1.0)
+        ));
+    }
+    let driven_err: Vec<f64> = outcome
+        .best
+        .driven
+        .iter()
+        .zip(&driven)
+        .flat_map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).norm()))
+        .collect();
+    if !driven_err.is_empty() {
+        let mean = driven_err.iter().sum::<f64>() / driven_err.len() as f64;
+        let max = driven_err.iter().copied().fold(0.0, f64::max);
+        lines.push(format!(
+            "  driven points: mean error {:.1} mm, max {:.1} mm",
+            1e3 * mean,
+            1e3 * max
+        ));
+    }
+    let mut vertex = Vec::new();
+    for (frame, positions) in outcome.best.positions.iter().enumerate() {
+        let Ok((true_positions, _)) = read_obj(&mesh_path(&truth, frame as u32)) else {
+            break;
+        };
+        if true_positions.len() != positions.len() {
+            break;
+        }
+        let mean = positions
+            .iter()
+            .zip(&true_positions)
+            .map(|(p, q)| (p - q).norm())
+            .sum::<f64>()
+            / positions.len() as f64;
+        vertex.push(mean);
+    }
+    if !vertex.is_empty() {
+        let mean = vertex.iter().sum::<f64>() / vertex.len() as f64;
+        lines.push(format!(
+            "  mean vertex distance to the true mesh: {:.1} mm",
+            1e3 * mean
+        ));
+    }
+    let validate: Vec<f64> = result
+        .frames
+        .iter()
+        .flat_map(|f| {
+            f.cameras
+                .values()
+                .filter(|c| c.usage == CameraUse::Validate)
+                .map(|c| c.iou)
+        })
+        .collect();
+    if !validate.is_empty() {
+        let mean = validate.iter().sum::<f64>() / validate.len() as f64;
+        let min = validate.iter().copied().fold(1.0, f64::min);
+        lines.push(format!("  validation IoU: mean {mean:.4}, min {min:.4}"));
+    }
+    Some(format!("against the truth:\n{}", lines.join("\n")))
+}

@@ -1,0 +1,134 @@
+//! `plots/*.png`: error per frame per camera, and the optimiser's progress.
+
+use std::path::Path;
+
+use anyhow::{anyhow, Context, Result};
+use clothfit_cloth::scene::RunResult;
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+
+/// Where setup.sh's `fonts-dejavu-core` puts the font the plots' text is drawn in.
+const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+
+/// Registers the plot font once; plots cannot be drawn without it.
+fn ensure_font() -> Result<()> {
+    static REGISTERED: std::sync::OnceLock<Result<(), String>> = std::sync::OnceLock::new();
+    REGISTERED
+        .get_or_init(|| {
+            let bytes = std::fs::read(FONT)
+                .map_err(|e| format!("{FONT}: {e} (install fonts-dejavu-core)"))?;
+            // The font lives for the whole process; plotters wants it 'static.
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            register_font("sans-serif", FontStyle::Normal, bytes)
+                .map_err(|_| format!("{FONT}: not a usable font"))
+        })
+        .clone()
+        .map_err(|e| anyhow!(e))
+}
+
+const COLOURS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+/// One named line of (x, y) points.
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Draws `series` as lines into a PNG at `path`.
+pub fn line_plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+) -> Result<()> {
+    ensure_font()?;
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let all = series.iter().flat_map(|s| s.points.iter());
+    let (mut x0, mut x1, mut y0, mut y1) =
+        (f64::INFINITY, f64::NEG_INFINITY, 0.0f64, f64::NEG_INFINITY);
+    for &(x, y) in all.filter(|(x, y)| x.is_finite() && y.is_finite()) {
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+    }
+    // An empty or single-valued axis still needs a range to draw.
+    if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
+        (x0, x1) = (0.0, x0.max(0.0) + 1.0);
+    }
+    if y0.partial_cmp(&y1) != Some(std::cmp::Ordering::Less) {
+        y1 = y0 + 1.0;
+    }
+    let root = BitMapBackend::new(path, (900, 500)).into_drawing_area();
+    let draw = || -> Result<(), Box<dyn std::error::Error + '_>> {
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y0..y1 * 1.05)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .draw()?;
+        for (k, s) in series.iter().enumerate() {
+            let colour = COLOURS[k % COLOURS.len()];
+            chart
+                .draw_series(LineSeries::new(
+                    s.points.iter().copied(),
+                    colour.stroke_width(2),
+                ))?
+                .label(s.name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()?;
+        root.present()?;
+        Ok(())
+    };
+    draw().map_err(|e| anyhow!("drawing {}: {e}", path.display()))
+}
+
+/// `plots/error_per_frame.png`: each camera's normalised XOR per frame.
+pub fn error_per_frame(dir: &Path, result: &RunResult) -> Result<()> {
+    let Some(first) = result.frames.first() else {
+        return Ok(());
+    };
+    let series: Vec<Series> = first
+        .cameras
+        .iter()
+        .map(|(name, score)| Series {
+            name: if score.usage.is_fit() {
+                name.clone()
+            } else {
+                format!("{name} (validate)")
+            },
+            points: result
+                .frames
+                .iter()
+                .map(|f| (f.frame as f64, f.cameras[name].xor))
+                .collect(),
+        })
+        .collect();
+    line_plot(
+        &dir.join("plots/error_per_frame.png"),
+        "Silhouette error per frame",
+        "frame",
+        "XOR / observed area",
+        &series,
+    )
+}

@@ -1,0 +1,63 @@
+use crate::apps::AppsConfig;
+
+/// Settings of the two-layer fit. Plain data with defaults that suit the lift-corner scenes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitConfig {
+    /// Threads evaluating outer candidates (each outer evaluation runs a whole inner fit).
+    /// Default 2.
+    pub threads: usize,
+    /// The outer search over the free fabric parameters. Default: step tolerance 0.02 of each
+    /// (log) range, at most 40 evaluations, deterministic.
+    pub outer: AppsConfig,
+    /// The inner, per-frame search over the driven points.
+    pub inner: InnerConfig,
+    /// Stop an outer evaluation once its partial error exceeds the best complete one. Default on.
+    pub early_abandon: bool,
+    /// Fit only the first `frames` frames (all when `None`).
+    pub frames: Option<u32>,
+}
+
+/// Settings of the per-frame search.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InnerConfig {
+    /// Half-width of the search box around the predicted driven position, m. Default 0.25.
+    pub radius: f64,
+    /// First step, m. Default 0.03.
+    pub initial_step: f64,
+    /// Step tolerance, m: the search stops below it. Default 0.001.
+    pub tolerance: f64,
+    /// Most simulations per frame. Default 300.
+    pub max_evaluations: u64,
+    /// Predict each frame's driven positions from the last two frames' motion (constant
+    /// velocity) instead of from where they are. Default on.
+    pub warm_start: bool,
+}
+
+impl Default for InnerConfig {
+    fn default() -> Self {
+        InnerConfig {
+            radius: 0.25,
+            initial_step: 0.03,
+            tolerance: 0.001,
+            max_evaluations: 300,
+            warm_start: true,
+        }
+    }
+}
+
+impl Default for FitConfig {
+    fn default() -> Self {
+        FitConfig {
+            threads: 2,
+            outer: AppsConfig {
+                step_tolerance: 0.02,
+                max_evaluations: Some(40),
+                deterministic: true,
+                ..AppsConfig::default()
+            },
+            inner: InnerConfig::default(),
+            early_abandon: true,
+            frames: None,
+        }
+    }
+}

@@ -1,0 +1,102 @@
+//! The inner fit tracks a synthetic scene's corner when given the true fabric.
+
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use clothfit_cloth::model::Pose;
+use clothfit_cloth::pipeline::{render_masks, simulate_frames, Observations};
+use clothfit_cloth::scene::SceneData;
+use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+use clothfit_coordinator::fit::{fit_frames, InnerConfig};
+
+#[test]
+fn the_inner_fit_tracks_the_corner_with_the_true_fabric() {
+    let params = LiftCornerParams {
+        resolution: 20,
+        frames: 16,
+        image_size: (640, 480),
+        ..Default::default()
+    };
+    let synth = lift_corner(&params).unwrap();
+    let frames =
+        simulate_frames(&synth.scene, &synth.fabric, &Pose::default(), &synth.driven).unwrap();
+    let masks = render_masks(&synth.scene, &frames);
+    let data = SceneData {
+        scene: synth.scene.clone(),
+        masks,
+        trajectories: vec![None],
+    };
+    let observations = Arc::new(Observations::new(&data));
+    let fit = fit_frames(
+        &data.scene,
+        &observations,
+        &synth.fabric,
+        &Pose::default(),
+        16,
+        &InnerConfig::default(),
+        None,
+        &AtomicBool::new(false),
+    );
+    let errors: Vec<f64> = fit
+        .driven
+        .iter()
+        .zip(&synth.driven)
+        .map(|(a, b)| (a[0] - b[0]).norm())
+        .collect();
+    for (f, (e, fe)) in errors.iter().zip(&fit.frame_errors).enumerate() {
+        println!(
+            "frame {f}: driven error {:.1} mm, fit error {fe:.5}",
+            e * 1e3
+        );
+    }
+    // While the corner rises (the first half second) silhouettes pin it to a few millimetres.
+    // Later the simulated cloth drifts from the true one and the per-frame search follows the
+    // drift (see the issue notes); this guards the part that works.
+    let worst = errors[..12].iter().copied().fold(0.0, f64::max);
+    assert!(
+        worst < 0.006,
+        "worst driven error over frames 0-11: {worst} m"
+    );
+    assert_eq!(fit.frame_errors.len(), 16);
+    assert!(fit.failure.is_none() && fit.abandoned_at.is_none());
+}
+
+#[test]
+fn the_pose_search_finds_where_the_cloth_lies() {
+    use clothfit_cloth::model::Fabric;
+    use clothfit_coordinator::fit::{estimate_pose, symmetric_poses, PoseSearchConfig};
+    let params = LiftCornerParams {
+        resolution: 10,
+        frames: 2,
+        image_size: (320, 240),
+        ..Default::default()
+    };
+    let mut synth = lift_corner(&params).unwrap();
+    // Move and turn the cloth so the search has something to find.
+    let truth = Pose {
+        origin: [0.3, 0.0, -0.2],
+        yaw_deg: 20.0,
+    };
+    synth.scene.initial = clothfit_cloth::scene::InitialPose::Known(truth);
+    let frames = simulate_frames(&synth.scene, &Fabric::default(), &truth, &synth.driven).unwrap();
+    let masks = render_masks(&synth.scene, &frames);
+    let data = SceneData {
+        scene: synth.scene.clone(),
+        masks,
+        trajectories: vec![None],
+    };
+    let observations = Arc::new(Observations::new(&data));
+    let found = estimate_pose(&data.scene, &observations, &PoseSearchConfig::default());
+    let close = symmetric_poses(&data.scene, &found.pose)
+        .into_iter()
+        .any(|p| {
+            let d = (p.origin[0] - truth.origin[0]).hypot(p.origin[2] - truth.origin[2]);
+            let dyaw = ((p.yaw_deg - truth.yaw_deg + 180.0).rem_euclid(360.0) - 180.0).abs();
+            d < 0.01 && dyaw < 1.0
+        });
+    assert!(
+        close,
+        "found {:?} (error {}), truth {truth:?}",
+        found.pose, found.error
+    );
+}
