@@ -31,6 +31,13 @@ pub struct InnerConfig {
     /// Predict each frame's driven positions from the last two frames' motion (constant
     /// velocity) instead of from where they are. Default on.
     pub warm_start: bool,
+    /// Weight of the driven points' squared acceleration (m² per frame⁴) added to a frame's
+    /// error during its search. Default 0 (off).
+    pub smoothness: f64,
+    /// Weight of the next frame's error, reached at constant velocity, added to a frame's
+    /// error during its search; doubles the simulations but keeps the search from buying a
+    /// good fit now with momentum that ruins the next frames. Default 0.5.
+    pub lookahead: f64,
 }
 
 impl Default for InnerConfig {
@@ -41,6 +48,8 @@ impl Default for InnerConfig {
             tolerance: 0.001,
             max_evaluations: 300,
             warm_start: true,
+            smoothness: 0.0,
+            lookahead: 0.5,
         }
     }
 }

@@ -76,20 +76,35 @@ pub fn fit_frames(
             return fit;
         }
         let predicted = predict(&fit.driven, config.warm_start);
-        let outcome = fit_one_frame(frame, &state, &predicted, &evaluator, config);
+        let lookahead = frame + 1 < frames;
+        let outcome = fit_one_frame(
+            frame,
+            &state,
+            &predicted,
+            &fit.driven,
+            lookahead,
+            &evaluator,
+            config,
+        );
         fit.evaluations += outcome.evaluations;
-        let Some((targets, error)) = outcome.best else {
+        let Some((targets, outcome_error)) = outcome.best else {
             fit.failure = Some(format!("frame {frame}: {}", outcome.reason));
             fit.total_error = f64::INFINITY;
             return fit;
         };
         // Re-run the winner to get its end state (the search keeps values, not states).
         let mut ev = lock(&evaluator);
-        if let Err(e) = ev.evaluate(frame, &state, &targets) {
-            fit.failure = Some(format!("frame {frame}: {e}"));
-            fit.total_error = f64::INFINITY;
-            return fit;
-        }
+        // The search's value may include the smoothness and look-ahead terms; the frame's
+        // error is the silhouette error alone.
+        let error = match ev.evaluate(frame, &state, &targets) {
+            Ok(e) => e,
+            Err(e) => {
+                fit.failure = Some(format!("frame {frame}: {e}"));
+                fit.total_error = f64::INFINITY;
+                return fit;
+            }
+        };
+        let _ = outcome_error;
         fit.evaluations += 1;
         state = Arc::new(ev.state().clone());
         drop(ev);
@@ -115,6 +130,8 @@ fn fit_one_frame(
     frame: u32,
     state: &Arc<ClothState>,
     predicted: &[Vec3],
+    history: &[Vec<Vec3>],
+    lookahead: bool,
     evaluator: &Arc<Mutex<FrameEvaluator>>,
     config: &InnerConfig,
 ) -> FrameOutcome {
@@ -151,15 +168,47 @@ fn fit_one_frame(
         deterministic: true,
         ..AppsConfig::default()
     };
+    let last = history.last().cloned().unwrap_or_default();
+    let before = history.len().checked_sub(2).map(|k| history[k].clone());
+    let (smoothness, lookahead_weight) = (
+        config.smoothness,
+        if lookahead { config.lookahead } else { 0.0 },
+    );
     let objective = {
         let evaluator = Arc::clone(evaluator);
         let state = Arc::clone(state);
         InlineEvaluator::new(move |x: &[f64]| {
             let targets = to_points(x);
-            match lock(&evaluator).evaluate(frame, &state, &targets) {
-                Ok(err) => EvalOutcome::Value(err),
-                Err(e) => EvalOutcome::failed(e.to_string()),
+            let mut ev = lock(&evaluator);
+            let mut value = match ev.evaluate(frame, &state, &targets) {
+                Ok(err) => err,
+                Err(e) => return EvalOutcome::failed(e.to_string()),
+            };
+            if let Some(before) = before.as_ref().filter(|_| smoothness > 0.0) {
+                // Penalise acceleration: the hand moving the cloth moves smoothly, while a
+                // per-frame search left alone jitters to fit each frame's noise.
+                let acc: f64 = targets
+                    .iter()
+                    .zip(&last)
+                    .zip(before)
+                    .map(|((p, q), r)| (p - 2.0 * q + r).norm_squared())
+                    .sum();
+                value += smoothness * acc;
             }
+            if lookahead_weight > 0.0 {
+                // Score the momentum too: carry on at this frame's velocity for one more frame.
+                let next: Vec<Vec3> = targets
+                    .iter()
+                    .zip(&last)
+                    .map(|(p, q)| p + (p - q))
+                    .collect();
+                let reached = ev.state().clone();
+                match ev.evaluate(frame + 1, &reached, &next) {
+                    Ok(err) => value += lookahead_weight * err,
+                    Err(e) => return EvalOutcome::failed(e.to_string()),
+                }
+            }
+            EvalOutcome::Value(value)
         })
     };
     let result = Apps::new(problem, apps)
