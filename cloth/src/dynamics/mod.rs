@@ -1,7 +1,7 @@
 //! The mass-spring simulator: springs, implicit Euler with a filtered PCG solve, constraints.
 
 mod error;
-
+mod multigrid;
 mod params;
 mod simulator;
 mod springs;

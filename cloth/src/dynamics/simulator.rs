@@ -2,6 +2,7 @@ use crate::math::{Real, Vec3};
 use crate::model::{ClothGrid, Fabric};
 
 use super::error::{Divergence, SimError};
+use super::multigrid::Multigrid;
 use super::params::{SimParams, Substeps};
 use super::springs::SpringSet;
 use super::state::ClothState;
@@ -86,6 +87,8 @@ pub struct Simulator {
 #[derive(Clone, Debug, Default)]
 struct Scratch {
     system: ImplicitSystem,
+    /// The coarse levels that precondition `system`.
+    multigrid: Multigrid,
     cg: CgScratch,
     force: Vec<Vec3>,
     rhs: Vec<Vec3>,
@@ -115,7 +118,10 @@ impl Simulator {
         let mass = area.iter().map(|a| a * fabric.density).collect();
         let state = ClothState::at_rest(grid.flat_positions(&Default::default()));
         let springs = SpringSet::new(grid, fabric);
-        let scratch = Scratch::default();
+        let scratch = Scratch {
+            multigrid: Multigrid::new(grid, fabric),
+            ..Scratch::default()
+        };
         Simulator {
             params: *params,
             fabric: *fabric,
@@ -332,6 +338,7 @@ impl Simulator {
         let n = self.grid.len();
         let Scratch {
             system,
+            multigrid,
             force,
             normals,
             xk,
@@ -347,11 +354,7 @@ impl Simulator {
                 .zip(v)
                 .map(|(&m, vi)| (self.gravity - vi * damping) * m),
         );
-        system.diag.clear();
-        system
-            .diag
-            .extend(self.mass.iter().map(|&m| m * (1.0 + h * damping)));
-        system.drag.clear();
+        system.linearise(&self.springs, &self.mass, x, h, damping);
         if self.fabric.drag > 0.0 {
             compute_normals(&self.grid, x, normals);
             for i in 0..n {
@@ -361,8 +364,6 @@ impl Simulator {
                 system.drag.push((h * c, nrm));
             }
         }
-        let h2 = h * h;
-        system.spring.clear();
         for ((&[a, b], &l0), &k) in self
             .springs
             .pairs
@@ -377,24 +378,16 @@ impl Simulator {
             let f = d * (k * (l - l0));
             force[a] -= f;
             force[b] += f;
-            // Dropping the transverse term of compressed springs keeps A positive definite.
-            let transverse = if l > 0.0 {
-                (1.0 - l0 / l).max(0.0)
-            } else {
-                0.0
-            };
-            system.spring.push((h2 * k, transverse, d));
         }
-        system.bend.clear();
         for (&[a, b, c], &k) in self.springs.bends.iter().zip(&self.springs.bend_stiffness) {
             let (a, b, c) = (a as usize, b as usize, c as usize);
             let lap = (x[a] + x[c] - x[b] * 2.0) * k;
             force[a] -= lap;
             force[c] -= lap;
             force[b] += lap * 2.0;
-            system.bend.push(h2 * k);
         }
         system.build_preconditioner(&self.springs);
+        multigrid.linearise(x, h, damping);
     }
 
     /// Marks driven and resting particles as constrained and sets their prescribed Δv. A
@@ -489,6 +482,7 @@ impl Simulator {
     fn solve(&mut self, unknown: Unknown) -> bool {
         let Scratch {
             system,
+            multigrid,
             cg,
             rhs,
             dv,
@@ -496,6 +490,7 @@ impl Simulator {
             delta,
             ..
         } = &mut self.scratch;
+        multigrid.set_constraints(&system.constraint);
         if let Unknown::Correction = unknown {
             delta.clear();
             delta.resize(rhs.len(), Vec3::zeros());
@@ -506,6 +501,7 @@ impl Simulator {
         };
         let stats = system.solve(
             &self.springs,
+            multigrid,
             rhs,
             x,
             self.params.cg_tolerance,

@@ -1,0 +1,311 @@
+//! A geometric-multigrid V-cycle that preconditions the implicit solve on the regular grid.
+//!
+//! Jacobi-preconditioned CG needs iterations in proportion to the grid's side, because each
+//! iteration carries information one spring further. A V-cycle smooths the short-wavelength
+//! error on the fine grid and corrects the long-wavelength error on coarser grids, so the
+//! iteration count stays roughly constant as the grid is refined.
+//!
+//! Each coarse level is the same fabric rediscretised on a grid of about half the side
+//! (`SpringSet::new` on a coarse `ClothGrid`), linearised at the fine positions sampled at the
+//! coarse nodes, so the coarse operators follow the cloth's current shape. Transfers are
+//! bilinear interpolation and its transpose; smoothing is one l1-Jacobi sweep before and one
+//! after the coarse correction, which keeps the cycle symmetric and positive definite, as CG
+//! requires of a preconditioner. Constraints are filtered on every level, so the cycle works on
+//! the free components only.
+
+use crate::math::{Real, Vec3};
+use crate::model::{ClothGrid, Fabric};
+
+use super::springs::SpringSet;
+use super::system::{Constraint, ImplicitSystem};
+
+/// Grids whose shorter side has fewer particles than this are solved with plain Jacobi: below
+/// about 12×12 a V-cycle costs more than the iterations it saves (measured on a lifted corner).
+const MIN_MULTIGRID_SIDE: usize = 12;
+/// Grids whose shorter side has fewer particles than this are not coarsened further.
+const MIN_COARSENED_SIDE: usize = 5;
+/// Jacobi sweeps on the coarsest grid (3×3 to 4×4 particles); more do not cut iterations.
+const COARSEST_SWEEPS: usize = 4;
+
+/// Bilinear weights: each node of the target grid as a blend of up to four source nodes.
+type Stencil = [(u32, Real); 4];
+
+/// One coarse level and its work vectors.
+#[derive(Clone, Debug)]
+struct Level {
+    springs: SpringSet,
+    mass: Vec<Real>,
+    /// Per node of the next finer level: its bilinear interpolation from this level.
+    prolong: Vec<Stencil>,
+    /// Per node of this level: its position as a bilinear blend of the next finer level's.
+    sample: Vec<Stencil>,
+    /// Per node of this level: the nearest node of the next finer level, whose constraint it
+    /// takes.
+    nearest: Vec<u32>,
+    system: ImplicitSystem,
+    positions: Vec<Vec3>,
+    r: Vec<Vec3>,
+    z: Vec<Vec3>,
+    t: Vec<Vec3>,
+}
+
+/// The coarse levels below a fine grid (none for a grid too small to coarsen).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Multigrid {
+    levels: Vec<Level>,
+    /// Work vector for the fine level's residual.
+    fine_t: Vec<Vec3>,
+}
+
+/// For each of `to` nodes along a line, the two of `from` nodes (and weights) that interpolate
+/// it, both lines spanning the same length.
+fn line_weights(from: usize, to: usize) -> Vec<[(usize, Real); 2]> {
+    (0..to)
+        .map(|t| {
+            let s = t as Real * (from - 1) as Real / (to - 1) as Real;
+            let lo = (s.floor() as usize).min(from - 2);
+            let w = s - lo as Real;
+            [(lo, 1.0 - w), (lo + 1, w)]
+        })
+        .collect()
+}
+
+/// Bilinear weights from grid `from` to each node of grid `to` (same rectangle).
+fn grid_weights(from: &ClothGrid, to: &ClothGrid) -> Vec<Stencil> {
+    let wu = line_weights(from.nu, to.nu);
+    let wv = line_weights(from.nv, to.nv);
+    let mut out = Vec::with_capacity(to.len());
+    for pv in &wv {
+        for pu in &wu {
+            let mut s = [(0, 0.0); 4];
+            for (k, ((j, a), (i, b))) in pv
+                .iter()
+                .flat_map(|v| pu.iter().map(move |u| (*v, *u)))
+                .enumerate()
+            {
+                s[k] = (from.index(i, j) as u32, a * b);
+            }
+            out.push(s);
+        }
+    }
+    out
+}
+
+impl Multigrid {
+    /// The levels below `grid` for `fabric`; none for a grid too small to gain from them.
+    pub fn new(grid: &ClothGrid, fabric: &Fabric) -> Multigrid {
+        let mut levels = Vec::new();
+        let mut finer = grid.clone();
+        if grid.nu.min(grid.nv) < MIN_MULTIGRID_SIDE {
+            return Multigrid::default();
+        }
+        while finer.nu.min(finer.nv) >= MIN_COARSENED_SIDE {
+            let coarse = ClothGrid::new(
+                finer.nu.div_ceil(2),
+                finer.nv.div_ceil(2),
+                finer.width,
+                finer.height,
+            );
+            let sample = grid_weights(&finer, &coarse);
+            let nearest = sample
+                .iter()
+                .map(|s| {
+                    s.iter()
+                        .fold(
+                            (0, -1.0),
+                            |best, &(i, w)| if w > best.1 { (i, w) } else { best },
+                        )
+                        .0
+                })
+                .collect();
+            let n = coarse.len();
+            levels.push(Level {
+                springs: SpringSet::new(&coarse, fabric),
+                mass: coarse
+                    .particle_areas()
+                    .iter()
+                    .map(|a| a * fabric.density)
+                    .collect(),
+                prolong: grid_weights(&coarse, &finer),
+                sample,
+                nearest,
+                system: ImplicitSystem::default(),
+                positions: vec![Vec3::zeros(); n],
+                r: vec![Vec3::zeros(); n],
+                z: vec![Vec3::zeros(); n],
+                t: vec![Vec3::zeros(); n],
+            });
+            finer = coarse;
+        }
+        Multigrid {
+            levels,
+            fine_t: Vec::new(),
+        }
+    }
+
+    /// True when the grid is too small to coarsen and plain Jacobi is used.
+    pub fn is_empty(&self) -> bool {
+        self.levels.is_empty()
+    }
+
+    /// Linearises every coarse level at the fine positions `x`, with step `h` and mass damping
+    /// `damping`. Air drag is left out of the coarse levels: it only weakens the correction.
+    pub fn linearise(&mut self, x: &[Vec3], h: Real, damping: Real) {
+        let mut finer = x;
+        for level in &mut self.levels {
+            for (p, s) in level.positions.iter_mut().zip(&level.sample) {
+                *p = s.iter().map(|&(i, w)| finer[i as usize] * w).sum();
+            }
+            level
+                .system
+                .linearise(&level.springs, &level.mass, &level.positions, h, damping);
+            level.system.build_preconditioner(&level.springs);
+            finer = &level.positions;
+        }
+    }
+
+    /// Gives each coarse node the constraint of its nearest finer node.
+    pub fn set_constraints(&mut self, fine: &[Constraint]) {
+        let mut finer = fine;
+        for level in &mut self.levels {
+            level.system.constraint.clear();
+            level
+                .system
+                .constraint
+                .extend(level.nearest.iter().map(|&i| finer[i as usize]));
+            finer = &level.system.constraint;
+        }
+    }
+
+    /// `z = M r` for the V-cycle `M` on the fine system; `r` must be filtered.
+    pub fn precondition(
+        &mut self,
+        system: &ImplicitSystem,
+        springs: &SpringSet,
+        r: &[Vec3],
+        z: &mut [Vec3],
+    ) {
+        let Multigrid { levels, fine_t } = self;
+        fine_t.resize(r.len(), Vec3::zeros());
+        vcycle(system, springs, r, z, fine_t, levels);
+    }
+}
+
+/// `z = V r` on the level with `system` and `springs`, recursing into `coarse`.
+fn vcycle(
+    system: &ImplicitSystem,
+    springs: &SpringSet,
+    r: &[Vec3],
+    z: &mut [Vec3],
+    t: &mut [Vec3],
+    coarse: &mut [Level],
+) {
+    system.smooth_from_zero(r, z);
+    match coarse.split_first_mut() {
+        Some((level, rest)) => {
+            system.residual(springs, r, z, t);
+            let Level {
+                springs: c_springs,
+                prolong,
+                system: c_system,
+                r: cr,
+                z: cz,
+                t: ct,
+                ..
+            } = level;
+            cr.iter_mut().for_each(|v| *v = Vec3::zeros());
+            for (ti, p) in t.iter().zip(prolong.iter()) {
+                for &(c, w) in p {
+                    cr[c as usize] += ti * w;
+                }
+            }
+            c_system.filter(cr);
+            vcycle(c_system, c_springs, cr, cz, ct, rest);
+            for ((zi, p), k) in z.iter_mut().zip(prolong.iter()).zip(&system.constraint) {
+                let dz: Vec3 = p.iter().map(|&(c, w)| cz[c as usize] * w).sum();
+                *zi += k.filter(dz);
+            }
+            system.residual(springs, r, z, t);
+            system.smooth(t, z);
+        }
+        None => {
+            for _ in 0..COARSEST_SWEEPS {
+                system.residual(springs, r, z, t);
+                system.smooth(t, z);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// CG needs a symmetric positive-definite preconditioner: `xᵀ M y = yᵀ M x` and
+    /// `xᵀ M x > 0` on the free components, with driven and resting particles filtered.
+    #[test]
+    fn vcycle_is_symmetric_and_positive() {
+        let grid = ClothGrid::new(20, 17, 1.0, 0.8);
+        let fabric = Fabric::default();
+        let springs = SpringSet::new(&grid, &fabric);
+        let mass: Vec<Real> = grid.particle_areas().iter().map(|a| a * 0.2).collect();
+        // A wavy, partly stretched cloth, so that springs point every way.
+        let x: Vec<Vec3> = grid
+            .flat_positions(&Default::default())
+            .iter()
+            .map(|p| Vec3::new(p.x * 1.05, 0.1 * (7.0 * p.x).sin() * p.z, p.z))
+            .collect();
+        let mut system = ImplicitSystem::default();
+        system.linearise(&springs, &mass, &x, 0.01, 0.1);
+        system.build_preconditioner(&springs);
+        system.constraint = (0..grid.len())
+            .map(|i| match i % 7 {
+                0 => Constraint::Ground,
+                _ if i == 5 => Constraint::Fixed,
+                _ => Constraint::Free,
+            })
+            .collect();
+        let mut mg = Multigrid::new(&grid, &fabric);
+        assert!(!mg.is_empty());
+        mg.linearise(&x, 0.01, 0.1);
+        mg.set_constraints(&system.constraint);
+        let vector = |seed: Real| -> Vec<Vec3> {
+            let mut v: Vec<Vec3> = (0..grid.len())
+                .map(|i| {
+                    let t = i as Real + seed;
+                    Vec3::new((1.3 * t).sin(), (0.7 * t).cos(), (2.9 * t).sin())
+                })
+                .collect();
+            system.filter(&mut v);
+            v
+        };
+        let (a, b) = (vector(0.0), vector(0.4));
+        let (mut ma, mut mb) = (vec![Vec3::zeros(); a.len()], vec![Vec3::zeros(); a.len()]);
+        mg.precondition(&system, &springs, &a, &mut ma);
+        mg.precondition(&system, &springs, &b, &mut mb);
+        let dot = |u: &[Vec3], v: &[Vec3]| -> Real { u.iter().zip(v).map(|(p, q)| p.dot(q)).sum() };
+        let (bma, amb) = (dot(&b, &ma), dot(&a, &mb));
+        assert!(
+            (bma - amb).abs() <= 1e-10 * bma.abs().max(amb.abs()),
+            "bᵀMa = {bma}, aᵀMb = {amb}"
+        );
+        assert!(dot(&a, &ma) > 0.0 && dot(&b, &mb) > 0.0);
+        // Constrained components stay untouched.
+        assert!(ma
+            .iter()
+            .zip(&system.constraint)
+            .all(|(v, k)| k.filter(*v) == *v));
+    }
+
+    #[test]
+    fn line_weights_interpolate_linearly() {
+        for (from, to) in [(10, 20), (20, 10), (5, 3), (3, 5)] {
+            for (t, w) in line_weights(from, to).iter().enumerate() {
+                let s: Real = w.iter().map(|&(i, a)| i as Real * a).sum();
+                let expected = t as Real * (from - 1) as Real / (to - 1) as Real;
+                assert!((s - expected).abs() < 1e-12, "{from}->{to} at {t}: {s}");
+                assert!((w[0].1 + w[1].1 - 1.0).abs() < 1e-12);
+            }
+        }
+    }
+}
