@@ -8,7 +8,7 @@
 //! Each coarse level is the same fabric rediscretised on a grid of about half the side
 //! (`SpringSet::new` on a coarse `ClothGrid`), linearised at the fine positions sampled at the
 //! coarse nodes, so the coarse operators follow the cloth's current shape. Transfers are
-//! bilinear interpolation and its transpose; smoothing is one l1-Jacobi sweep before and one
+//! bilinear interpolation and its transpose; smoothing is one l1 block-Jacobi sweep before and one
 //! after the coarse correction, which keeps the cycle symmetric and positive definite, as CG
 //! requires of a preconditioner. Constraints are filtered on every level, so the cycle works on
 //! the free components only.
@@ -17,7 +17,7 @@ use crate::math::{Real, Vec3};
 use crate::model::{ClothGrid, Fabric};
 
 use super::springs::SpringSet;
-use super::system::{Constraint, ImplicitSystem};
+use super::system::ImplicitSystem;
 
 /// Grids whose shorter side has fewer particles than this are solved with plain Jacobi: below
 /// about 12×12 a V-cycle costs more than the iterations it saves (measured on a lifted corner).
@@ -164,15 +164,21 @@ impl Multigrid {
         }
     }
 
-    /// Gives each coarse node the constraint of its nearest finer node.
-    pub fn set_constraints(&mut self, fine: &[Constraint]) {
-        let mut finer = fine;
+    /// Gives each coarse node the constraint of its nearest finer node and prepares every
+    /// level's smoother for the constraints, the fine level's included.
+    pub fn set_constraints(&mut self, fine: &mut ImplicitSystem) {
+        if self.levels.is_empty() {
+            return;
+        }
+        fine.prepare_smoother();
+        let mut finer = &fine.constraint[..];
         for level in &mut self.levels {
             level.system.constraint.clear();
             level
                 .system
                 .constraint
                 .extend(level.nearest.iter().map(|&i| finer[i as usize]));
+            level.system.prepare_smoother();
             finer = &level.system.constraint;
         }
     }
@@ -239,6 +245,7 @@ fn vcycle(
 
 #[cfg(test)]
 mod tests {
+    use super::super::system::Constraint;
     use super::*;
 
     /// CG needs a symmetric positive-definite preconditioner: `xᵀ M y = yᵀ M x` and
@@ -268,7 +275,7 @@ mod tests {
         let mut mg = Multigrid::new(&grid, &fabric);
         assert!(!mg.is_empty());
         mg.linearise(&x, 0.01, 0.1);
-        mg.set_constraints(&system.constraint);
+        mg.set_constraints(&mut system);
         let vector = |seed: Real| -> Vec<Vec3> {
             let mut v: Vec<Vec3> = (0..grid.len())
                 .map(|i| {

@@ -490,7 +490,7 @@ impl Simulator {
             delta,
             ..
         } = &mut self.scratch;
-        multigrid.set_constraints(&system.constraint);
+        multigrid.set_constraints(system);
         if let Unknown::Correction = unknown {
             delta.clear();
             delta.resize(rhs.len(), Vec3::zeros());

@@ -1,12 +1,13 @@
-use crate::math::{Real, Vec3};
+use crate::math::{Mat3, Real, Vec3};
 
 use super::multigrid::Multigrid;
 use super::springs::SpringSet;
 
-/// Scales the l1-Jacobi smoother `1 / Σ_j |A_ij|`. Any value below 2 keeps the sweep
-/// convergent (the row sums bound A's largest eigenvalue), which the V-cycle needs to stay
-/// positive definite; 1.9 took 15% fewer iterations than the textbook 4/3 on a lifted corner.
-const SMOOTHING_WEIGHT: Real = 1.9;
+/// The multigrid smoother solves with each particle's 3×3 diagonal block of A plus this times
+/// the absolute row sums of its off-diagonal blocks (an l1 block-Jacobi sweep). One half is the
+/// least that is provably convergent, which the V-cycle needs to stay positive definite; on a
+/// Laplacian it is the classic Jacobi weight 2/3.
+const SMOOTHER_OFF_DIAGONAL: Real = 0.5;
 
 /// What a particle's velocity change is allowed to do in the solve.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -47,10 +48,11 @@ pub(crate) struct ImplicitSystem {
     pub bend: Vec<Real>,
     /// Jacobi preconditioner: the inverse of A's diagonal, per particle and axis.
     pub inv_diag: Vec<Vec3>,
-    /// The multigrid smoother: `SMOOTHING_WEIGHT` over the absolute row sums of A, at most the
-    /// inverse diagonal, per particle and axis (l1-Jacobi: convergent without an estimate of
-    /// A's spectrum).
-    pub smoother: Vec<Vec3>,
+    /// Per particle, the multigrid smoother's block: A's diagonal block plus
+    /// `SMOOTHER_OFF_DIAGONAL` times the absolute row sums of the off-diagonal blocks.
+    pub smoother_blocks: Vec<Mat3>,
+    /// The smoother's blocks inverted on the free components (`prepare_smoother`).
+    pub smoother: Vec<Mat3>,
     pub constraint: Vec<Constraint>,
 }
 
@@ -137,14 +139,14 @@ impl ImplicitSystem {
             .zip(r)
             .zip(self.smoother.iter().zip(&self.constraint))
         {
-            *zi = k.filter(ri.component_mul(w));
+            *zi = k.filter(w * ri);
         }
     }
 
     /// `z += S t` for a filtered residual `t`.
     pub fn smooth(&self, t: &[Vec3], z: &mut [Vec3]) {
         for ((zi, ti), w) in z.iter_mut().zip(t).zip(&self.smoother) {
-            *zi += ti.component_mul(w);
+            *zi += w * ti;
         }
     }
 
@@ -198,34 +200,9 @@ impl ImplicitSystem {
         }
     }
 
-    /// Fills the spring blocks, `inv_diag` and `smoother` from the linearised terms.
+    /// Fills the spring blocks, `inv_diag` and the smoother's blocks from the linearised terms.
     pub fn build_preconditioner(&mut self, springs: &SpringSet) {
         let n = self.diag.len();
-        let mut d: Vec<Vec3> = self.diag.iter().map(|&m| Vec3::repeat(m)).collect();
-        // Absolute row sums of A, per particle and axis.
-        let mut l1 = d.clone();
-        for ((di, li), &(c, nrm)) in d.iter_mut().zip(l1.iter_mut()).zip(&self.drag) {
-            *di += nrm.component_mul(&nrm) * c;
-            *li += nrm.abs() * (c * nrm.abs().sum());
-        }
-        for (&[a, b], &(k, s, dir)) in springs.pairs.iter().zip(&self.spring) {
-            let block = (Vec3::repeat(s) + dir.component_mul(&dir) * (1.0 - s)) * k;
-            d[a as usize] += block;
-            d[b as usize] += block;
-            // The block k (s I + (1 − s) d dᵀ) sits on the diagonal and, negated, off it.
-            let rows = (Vec3::repeat(s) + dir.abs() * ((1.0 - s) * dir.abs().sum())) * (2.0 * k);
-            l1[a as usize] += rows;
-            l1[b as usize] += rows;
-        }
-        for (&[a, b, c], &k) in springs.bends.iter().zip(&self.bend) {
-            d[a as usize] += Vec3::repeat(k);
-            d[c as usize] += Vec3::repeat(k);
-            d[b as usize] += Vec3::repeat(4.0 * k);
-            // The stencil k w wᵀ with w = (1, −2, 1) has row sums 4k |w_i|.
-            l1[a as usize] += Vec3::repeat(4.0 * k);
-            l1[c as usize] += Vec3::repeat(4.0 * k);
-            l1[b as usize] += Vec3::repeat(8.0 * k);
-        }
         self.blocks.clear();
         self.blocks.extend(self.spring.iter().map(|&(k, s, d)| {
             let t = k * (1.0 - s);
@@ -238,17 +215,79 @@ impl ImplicitSystem {
                 k * s + t * d.z * d.z,
             ]
         }));
-        self.inv_diag.resize(n, Vec3::zeros());
-        for (inv, di) in self.inv_diag.iter_mut().zip(&d) {
-            *inv = di.map(|v| 1.0 / v);
+        // A's diagonal blocks, and the absolute row sums of its off-diagonal blocks.
+        let mut diag: Vec<Mat3> = self.diag.iter().map(|&m| Mat3::identity() * m).collect();
+        let mut off = vec![Vec3::zeros(); n];
+        for (di, &(c, nrm)) in diag.iter_mut().zip(&self.drag) {
+            *di += nrm * nrm.transpose() * c;
         }
-        self.smoother.resize(n, Vec3::zeros());
-        // Rows dominated by their diagonal (mass, or a direction no spring stiffens) are
-        // solved exactly by plain Jacobi; capping the weight there keeps the sweep from
-        // overshooting them.
-        for ((w, li), inv) in self.smoother.iter_mut().zip(&l1).zip(&self.inv_diag) {
-            *w = li.zip_map(inv, |l, i| (SMOOTHING_WEIGHT / l).min(i));
+        for (&[a, b], m) in springs.pairs.iter().zip(&self.blocks) {
+            let block = Mat3::new(m[0], m[1], m[2], m[1], m[3], m[4], m[2], m[4], m[5]);
+            diag[a as usize] += block;
+            diag[b as usize] += block;
+            let rows = Vec3::new(
+                m[0].abs() + m[1].abs() + m[2].abs(),
+                m[1].abs() + m[3].abs() + m[4].abs(),
+                m[2].abs() + m[4].abs() + m[5].abs(),
+            );
+            off[a as usize] += rows;
+            off[b as usize] += rows;
         }
+        // The stencil k w wᵀ with w = (1, −2, 1), times the identity.
+        for (&[a, b, c], &k) in springs.bends.iter().zip(&self.bend) {
+            for (i, w_ii, w_off) in [(a, 1.0, 3.0), (b, 4.0, 4.0), (c, 1.0, 3.0)] {
+                diag[i as usize] += Mat3::identity() * (w_ii * k);
+                off[i as usize] += Vec3::repeat(w_off * k);
+            }
+        }
+        self.inv_diag.clear();
+        self.inv_diag
+            .extend(diag.iter().map(|d| d.diagonal().map(|v| 1.0 / v)));
+        // The off-diagonal blocks E satisfy −D₁ ≤ E ≤ D₁ with D₁ their row sums, so
+        // A ≤ B + D₁ and the sweep with B + D₁/2 is convergent (2 (B + D₁/2) − A > 0); where D₁
+        // is small the sweep is nearly an exact block solve.
+        self.smoother_blocks.clear();
+        self.smoother_blocks.extend(
+            diag.iter()
+                .zip(&off)
+                .map(|(b, o)| b + Mat3::from_diagonal(&(o * SMOOTHER_OFF_DIAGONAL))),
+        );
+    }
+
+    /// Inverts the smoother's blocks on the free components: constrained rows and columns
+    /// become zero, so the smoother leaves constrained components alone and is the exact
+    /// inverse of each block on the rest.
+    pub fn prepare_smoother(&mut self) {
+        self.smoother.clear();
+        self.smoother
+            .extend(
+                self.smoother_blocks
+                    .iter()
+                    .zip(&self.constraint)
+                    .map(|(m, k)| match k {
+                        Constraint::Free => m.try_inverse().unwrap_or_else(Mat3::zeros),
+                        Constraint::Ground => {
+                            // The x–z block alone.
+                            let det = m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(2, 0)];
+                            if det > 0.0 {
+                                Mat3::new(
+                                    m[(2, 2)] / det,
+                                    0.0,
+                                    -m[(0, 2)] / det,
+                                    0.0,
+                                    0.0,
+                                    0.0,
+                                    -m[(2, 0)] / det,
+                                    0.0,
+                                    m[(0, 0)] / det,
+                                )
+                            } else {
+                                Mat3::zeros()
+                            }
+                        }
+                        Constraint::Fixed => Mat3::zeros(),
+                    }),
+            );
     }
 
     /// `z = M r` for a filtered `r`: the multigrid V-cycle where the grid has coarse levels,
