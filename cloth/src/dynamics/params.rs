@@ -15,8 +15,9 @@ pub enum Substeps {
 pub struct SimParams {
     /// Substeps per frame. Default fixed 4: more is more accurate and proportionally slower.
     pub substeps: Substeps,
-    /// Relative residual at which the conjugate-gradient solve stops. Default 1e-5; larger is
-    /// faster and less accurate.
+    /// Relative residual at which the conjugate-gradient solve stops, measured in the Jacobi
+    /// norm `rᵀ D⁻¹ r` (D the system's diagonal) whatever preconditions the solve. Default
+    /// 1e-5; larger is faster and less accurate.
     pub cg_tolerance: Real,
     /// Cap on conjugate-gradient iterations per solve. Default 200.
     pub cg_max_iterations: u32,

@@ -53,8 +53,9 @@ pub struct SimCounters {
 }
 
 /// A mass-spring cloth integrated with implicit Euler (Baraff & Witkin 1998): one linearised
-/// Newton step per substep, solved by Jacobi-preconditioned conjugate gradients in which
-/// driven points and ground contacts are exact constraints (filtered CG).
+/// Newton step per substep, solved by conjugate gradients in which driven points and ground
+/// contacts are exact constraints (filtered CG), preconditioned by a geometric-multigrid V-cycle
+/// on grids of 12×12 and more and by Jacobi below.
 ///
 /// ```
 /// use clothfit_cloth::dynamics::{SimParams, Simulator};
