@@ -12,7 +12,10 @@ use crate::model::{ClothGrid, Fabric};
 ///   order in the bend angle).
 #[derive(Clone, Debug)]
 pub struct SpringSet {
-    /// Particle pairs of the stretch and shear springs.
+    /// Particle pairs of the stretch and shear springs: first along u, row by row (`nv` rows of
+    /// `nu − 1`), then along v, column by column (`nu` columns of `nv − 1`), then per cell, row
+    /// by row, its diagonals `(i, j)–(i+1, j+1)` and `(i+1, j)–(i, j+1)`.
+    /// `ImplicitSystem::apply_stiffness` relies on this order.
     pub(crate) pairs: Vec<[u32; 2]>,
     /// Rest lengths, m.
     pub(crate) rest: Vec<Real>,
@@ -20,8 +23,13 @@ pub struct SpringSet {
     pub(crate) stiffness: Vec<Real>,
     /// Number of leading springs in `pairs` that are structural (stretch); the rest are shear.
     pub(crate) structural: usize,
-    /// Bending stencils `(a, b, c)` along grid lines, b in the middle.
+    /// Bending stencils `(a, b, c)` along grid lines, b in the middle: first along u, row by
+    /// row (`nv` rows of `nu − 2`), then along v, column by column (`nu` columns of `nv − 2`).
+    /// `ImplicitSystem::apply_stiffness` relies on this order.
     pub(crate) bends: Vec<[u32; 3]>,
+    /// The grid's particles along u and v.
+    pub(crate) nu: usize,
+    pub(crate) nv: usize,
     /// Bending stencil constants, N/m.
     pub(crate) bend_stiffness: Vec<Real>,
 }
@@ -41,6 +49,8 @@ impl SpringSet {
             structural: 0,
             bends: Vec::new(),
             bend_stiffness: Vec::new(),
+            nu,
+            nv,
         };
         let idx = |i: usize, j: usize| grid.index(i, j) as u32;
         for j in 0..nv {

@@ -72,6 +72,16 @@ pub(crate) struct CgScratch {
     s: Vec<Vec3>,
 }
 
+/// The symmetric block `[xx, xy, xz, yy, yz, zz]` times `v`.
+#[inline]
+fn block_mul(m: &[Real; 6], v: Vec3) -> Vec3 {
+    Vec3::new(
+        m[0] * v.x + m[1] * v.y + m[2] * v.z,
+        m[1] * v.x + m[3] * v.y + m[4] * v.z,
+        m[2] * v.x + m[4] * v.y + m[5] * v.z,
+    )
+}
+
 #[inline]
 fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
     a.iter().zip(b).map(|(x, y)| x.dot(y)).sum()
@@ -180,23 +190,67 @@ impl ImplicitSystem {
 
     /// `out += h² K p`, where K = −∂f/∂x is the (positive semi-definite) stiffness.
     pub fn apply_stiffness(&self, springs: &SpringSet, p: &[Vec3], out: &mut [Vec3]) {
-        for (&[a, b], m) in springs.pairs.iter().zip(&self.blocks) {
-            let (a, b) = (a as usize, b as usize);
-            let dp = p[a] - p[b];
-            let y = Vec3::new(
-                m[0] * dp.x + m[1] * dp.y + m[2] * dp.z,
-                m[1] * dp.x + m[3] * dp.y + m[4] * dp.z,
-                m[2] * dp.x + m[4] * dp.y + m[5] * dp.z,
-            );
-            out[a] += y;
-            out[b] -= y;
+        // Springs and stencils come in grid order (see `SpringSet`), so whole rows are sliced
+        // instead of indexing particle by particle.
+        let (nu, nv) = (springs.nu, springs.nv);
+        let (along_u, rest) = self.blocks.split_at(nv * (nu - 1));
+        let (along_v, diagonals) = rest.split_at(nu * (nv - 1));
+        for ((row, out_row), m) in p
+            .chunks_exact(nu)
+            .zip(out.chunks_exact_mut(nu))
+            .zip(along_u.chunks_exact(nu - 1))
+        {
+            for i in 0..nu - 1 {
+                let y = block_mul(&m[i], row[i] - row[i + 1]);
+                out_row[i] += y;
+                out_row[i + 1] -= y;
+            }
         }
-        for (&[a, b, c], &k) in springs.bends.iter().zip(&self.bend) {
-            let (a, b, c) = (a as usize, b as usize, c as usize);
-            let lap = (p[a] + p[c] - p[b] * 2.0) * k;
-            out[a] += lap;
-            out[c] += lap;
-            out[b] -= lap * 2.0;
+        for j in 0..nv - 1 {
+            let (row, next) = (&p[j * nu..(j + 1) * nu], &p[(j + 1) * nu..(j + 2) * nu]);
+            let (out_row, out_next) = out[j * nu..(j + 2) * nu].split_at_mut(nu);
+            let m = &diagonals[2 * j * (nu - 1)..2 * (j + 1) * (nu - 1)];
+            for i in 0..nu {
+                let y = block_mul(&along_v[i * (nv - 1) + j], row[i] - next[i]);
+                out_row[i] += y;
+                out_next[i] -= y;
+            }
+            for i in 0..nu - 1 {
+                let y = block_mul(&m[2 * i], row[i] - next[i + 1]);
+                out_row[i] += y;
+                out_next[i + 1] -= y;
+                let y = block_mul(&m[2 * i + 1], row[i + 1] - next[i]);
+                out_row[i + 1] += y;
+                out_next[i] -= y;
+            }
+        }
+        let (bend_u, bend_v) = self.bend.split_at(nv * nu.saturating_sub(2));
+        for ((row, out_row), k) in p
+            .chunks_exact(nu)
+            .zip(out.chunks_exact_mut(nu))
+            .zip(bend_u.chunks_exact(nu.saturating_sub(2).max(1)))
+        {
+            for i in 1..nu - 1 {
+                let lap = (row[i - 1] + row[i + 1] - row[i] * 2.0) * k[i - 1];
+                out_row[i - 1] += lap;
+                out_row[i] -= lap * 2.0;
+                out_row[i + 1] += lap;
+            }
+        }
+        for j in 1..nv - 1 {
+            let (before, after) = out.split_at_mut(j * nu);
+            let out_prev = &mut before[(j - 1) * nu..];
+            let (out_mid, out_next) = after.split_at_mut(nu);
+            let out_next = &mut out_next[..nu];
+            let prev = &p[(j - 1) * nu..j * nu];
+            let mid = &p[j * nu..(j + 1) * nu];
+            let next = &p[(j + 1) * nu..(j + 2) * nu];
+            for i in 0..nu {
+                let lap = (prev[i] + next[i] - mid[i] * 2.0) * bend_v[i * (nv - 2) + j - 1];
+                out_prev[i] += lap;
+                out_mid[i] -= lap * 2.0;
+                out_next[i] += lap;
+            }
         }
     }
 
@@ -380,5 +434,57 @@ impl ImplicitSystem {
             }
         }
         stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{ClothGrid, Fabric};
+
+    /// The row-sliced `apply_stiffness` agrees with a plain loop over the springs' and
+    /// stencils' particle indices, on grids with sides from 2 up.
+    #[test]
+    fn apply_stiffness_matches_the_element_loop() {
+        for (nu, nv) in [(2, 2), (2, 5), (5, 2), (3, 3), (7, 4)] {
+            let grid = ClothGrid::new(nu, nv, 1.0, 0.7);
+            let springs = SpringSet::new(&grid, &Fabric::default());
+            let x: Vec<Vec3> = grid
+                .flat_positions(&Default::default())
+                .iter()
+                .enumerate()
+                .map(|(i, p)| p * 1.1 + Vec3::new(0.0, 0.05 * (i as Real).sin(), 0.0))
+                .collect();
+            let mass = vec![0.01; grid.len()];
+            let mut system = ImplicitSystem::default();
+            system.linearise(&springs, &mass, &x, 0.01, 0.1);
+            system.build_preconditioner(&springs);
+            let v: Vec<Vec3> = (0..grid.len())
+                .map(|i| {
+                    let t = i as Real;
+                    Vec3::new(t.cos(), (2.0 * t).sin(), (0.5 * t).cos())
+                })
+                .collect();
+            let mut expected = vec![Vec3::zeros(); grid.len()];
+            for (&[a, b], m) in springs.pairs.iter().zip(&system.blocks) {
+                let y = block_mul(m, v[a as usize] - v[b as usize]);
+                expected[a as usize] += y;
+                expected[b as usize] -= y;
+            }
+            for (&[a, b, c], &k) in springs.bends.iter().zip(&system.bend) {
+                let lap = (v[a as usize] + v[c as usize] - v[b as usize] * 2.0) * k;
+                expected[a as usize] += lap;
+                expected[c as usize] += lap;
+                expected[b as usize] -= lap * 2.0;
+            }
+            let mut got = vec![Vec3::zeros(); grid.len()];
+            system.apply_stiffness(&springs, &v, &mut got);
+            for (g, e) in got.iter().zip(&expected) {
+                assert!(
+                    (g - e).norm() <= 1e-12 * (1.0 + e.norm()),
+                    "{nu}x{nv}: {g} vs {e}"
+                );
+            }
+        }
     }
 }
