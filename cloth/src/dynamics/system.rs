@@ -1,6 +1,13 @@
-use crate::math::{Real, Vec3};
+use crate::math::{Mat3, Real, Vec3};
 
+use super::multigrid::Multigrid;
 use super::springs::SpringSet;
+
+/// The multigrid smoother solves with each particle's 3×3 diagonal block of A plus this times
+/// the absolute row sums of its off-diagonal blocks (an l1 block-Jacobi sweep). One half is the
+/// least that is provably convergent, which the V-cycle needs to stay positive definite; on a
+/// Laplacian it is the classic Jacobi weight 2/3.
+const SMOOTHER_OFF_DIAGONAL: Real = 0.5;
 
 /// What a particle's velocity change is allowed to do in the solve.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -14,7 +21,7 @@ pub(crate) enum Constraint {
 
 impl Constraint {
     #[inline]
-    fn filter(self, v: Vec3) -> Vec3 {
+    pub(crate) fn filter(self, v: Vec3) -> Vec3 {
         match self {
             Constraint::Free => v,
             Constraint::Ground => Vec3::new(v.x, 0.0, v.z),
@@ -34,10 +41,18 @@ pub(crate) struct ImplicitSystem {
     pub drag: Vec<(Real, Vec3)>,
     /// Per spring `h² k`, the transverse factor `max(0, 1 − L/l)` and the unit direction.
     pub spring: Vec<(Real, Real, Vec3)>,
+    /// Per spring, its block `h² k (s I + (1 − s) d dᵀ)` of A as `[xx, xy, xz, yy, yz, zz]`,
+    /// so that `apply` is a plain symmetric 3×3 product per spring.
+    pub blocks: Vec<[Real; 6]>,
     /// `h²` times the bending stencil constants.
     pub bend: Vec<Real>,
     /// Jacobi preconditioner: the inverse of A's diagonal, per particle and axis.
     pub inv_diag: Vec<Vec3>,
+    /// Per particle, the multigrid smoother's block: A's diagonal block plus
+    /// `SMOOTHER_OFF_DIAGONAL` times the absolute row sums of the off-diagonal blocks.
+    pub smoother_blocks: Vec<Mat3>,
+    /// The smoother's blocks inverted on the free components (`prepare_smoother`).
+    pub smoother: Vec<Mat3>,
     pub constraint: Vec<Constraint>,
 }
 
@@ -57,12 +72,102 @@ pub(crate) struct CgScratch {
     s: Vec<Vec3>,
 }
 
+/// The symmetric block `[xx, xy, xz, yy, yz, zz]` times `v`.
+#[inline]
+fn block_mul(m: &[Real; 6], v: Vec3) -> Vec3 {
+    Vec3::new(
+        m[0] * v.x + m[1] * v.y + m[2] * v.z,
+        m[1] * v.x + m[3] * v.y + m[4] * v.z,
+        m[2] * v.x + m[4] * v.y + m[5] * v.z,
+    )
+}
+
 #[inline]
 fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
     a.iter().zip(b).map(|(x, y)| x.dot(y)).sum()
 }
 
 impl ImplicitSystem {
+    /// Fills the mass, spring and bending terms linearised at positions `x` for a step of `h`
+    /// seconds with mass damping `damping`; clears drag.
+    pub fn linearise(
+        &mut self,
+        springs: &SpringSet,
+        mass: &[Real],
+        x: &[Vec3],
+        h: Real,
+        damping: Real,
+    ) {
+        self.diag.clear();
+        self.diag
+            .extend(mass.iter().map(|&m| m * (1.0 + h * damping)));
+        self.drag.clear();
+        let h2 = h * h;
+        self.spring.clear();
+        self.spring.extend(
+            springs
+                .pairs
+                .iter()
+                .zip(&springs.rest)
+                .zip(&springs.stiffness)
+                .map(|((&[a, b], &l0), &k)| {
+                    let delta = x[a as usize] - x[b as usize];
+                    let l = delta.norm();
+                    if l > 0.0 {
+                        // Dropping the transverse term of compressed springs keeps A positive
+                        // definite.
+                        (h2 * k, (1.0 - l0 / l).max(0.0), delta / l)
+                    } else {
+                        (h2 * k, 0.0, Vec3::zeros())
+                    }
+                }),
+        );
+        self.bend.clear();
+        self.bend
+            .extend(springs.bend_stiffness.iter().map(|&k| h2 * k));
+    }
+
+    /// Zeroes the constrained components of `v`.
+    pub fn filter(&self, v: &mut [Vec3]) {
+        for (x, k) in v.iter_mut().zip(&self.constraint) {
+            *x = k.filter(*x);
+        }
+    }
+
+    /// `t = r − A z`, filtered.
+    pub fn residual(&self, springs: &SpringSet, r: &[Vec3], z: &[Vec3], t: &mut [Vec3]) {
+        self.apply(springs, z, t);
+        for ((ti, ri), k) in t.iter_mut().zip(r).zip(&self.constraint) {
+            *ti = k.filter(ri - *ti);
+        }
+    }
+
+    /// `z = S r`: one smoothing sweep from zero.
+    pub fn smooth_from_zero(&self, r: &[Vec3], z: &mut [Vec3]) {
+        for ((zi, ri), (w, k)) in z
+            .iter_mut()
+            .zip(r)
+            .zip(self.smoother.iter().zip(&self.constraint))
+        {
+            *zi = k.filter(w * ri);
+        }
+    }
+
+    /// `z += S t` for a filtered residual `t`.
+    pub fn smooth(&self, t: &[Vec3], z: &mut [Vec3]) {
+        for ((zi, ti), w) in z.iter_mut().zip(t).zip(&self.smoother) {
+            *zi += w * ti;
+        }
+    }
+
+    /// `rᵀ D⁻¹ r` for a filtered `r`: the squared residual in the Jacobi norm.
+    fn jacobi_norm2(&self, r: &[Vec3]) -> Real {
+        r.iter()
+            .zip(&self.inv_diag)
+            .map(|(ri, inv)| ri.dot(&ri.component_mul(inv)))
+            .sum()
+    }
+
     /// Euclidean norm of the unconstrained components of `v`.
     pub fn free_norm(&self, v: &[Vec3]) -> Real {
         v.iter()
@@ -85,52 +190,185 @@ impl ImplicitSystem {
 
     /// `out += h² K p`, where K = −∂f/∂x is the (positive semi-definite) stiffness.
     pub fn apply_stiffness(&self, springs: &SpringSet, p: &[Vec3], out: &mut [Vec3]) {
-        for (&[a, b], &(k, s, d)) in springs.pairs.iter().zip(&self.spring) {
-            let (a, b) = (a as usize, b as usize);
-            let dp = p[a] - p[b];
-            let along = d.dot(&dp);
-            let y = (dp * s + d * ((1.0 - s) * along)) * k;
-            out[a] += y;
-            out[b] -= y;
+        // Springs and stencils come in grid order (see `SpringSet`), so whole rows are sliced
+        // instead of indexing particle by particle.
+        let (nu, nv) = (springs.nu, springs.nv);
+        let (along_u, rest) = self.blocks.split_at(nv * (nu - 1));
+        let (along_v, diagonals) = rest.split_at(nu * (nv - 1));
+        for ((row, out_row), m) in p
+            .chunks_exact(nu)
+            .zip(out.chunks_exact_mut(nu))
+            .zip(along_u.chunks_exact(nu - 1))
+        {
+            for i in 0..nu - 1 {
+                let y = block_mul(&m[i], row[i] - row[i + 1]);
+                out_row[i] += y;
+                out_row[i + 1] -= y;
+            }
         }
-        for (&[a, b, c], &k) in springs.bends.iter().zip(&self.bend) {
-            let (a, b, c) = (a as usize, b as usize, c as usize);
-            let lap = (p[a] + p[c] - p[b] * 2.0) * k;
-            out[a] += lap;
-            out[c] += lap;
-            out[b] -= lap * 2.0;
+        for j in 0..nv - 1 {
+            let (row, next) = (&p[j * nu..(j + 1) * nu], &p[(j + 1) * nu..(j + 2) * nu]);
+            let (out_row, out_next) = out[j * nu..(j + 2) * nu].split_at_mut(nu);
+            let m = &diagonals[2 * j * (nu - 1)..2 * (j + 1) * (nu - 1)];
+            for i in 0..nu {
+                let y = block_mul(&along_v[i * (nv - 1) + j], row[i] - next[i]);
+                out_row[i] += y;
+                out_next[i] -= y;
+            }
+            for i in 0..nu - 1 {
+                let y = block_mul(&m[2 * i], row[i] - next[i + 1]);
+                out_row[i] += y;
+                out_next[i + 1] -= y;
+                let y = block_mul(&m[2 * i + 1], row[i + 1] - next[i]);
+                out_row[i + 1] += y;
+                out_next[i] -= y;
+            }
+        }
+        let (bend_u, bend_v) = self.bend.split_at(nv * nu.saturating_sub(2));
+        for ((row, out_row), k) in p
+            .chunks_exact(nu)
+            .zip(out.chunks_exact_mut(nu))
+            .zip(bend_u.chunks_exact(nu.saturating_sub(2).max(1)))
+        {
+            for i in 1..nu - 1 {
+                let lap = (row[i - 1] + row[i + 1] - row[i] * 2.0) * k[i - 1];
+                out_row[i - 1] += lap;
+                out_row[i] -= lap * 2.0;
+                out_row[i + 1] += lap;
+            }
+        }
+        for j in 1..nv - 1 {
+            let (before, after) = out.split_at_mut(j * nu);
+            let out_prev = &mut before[(j - 1) * nu..];
+            let (out_mid, out_next) = after.split_at_mut(nu);
+            let out_next = &mut out_next[..nu];
+            let prev = &p[(j - 1) * nu..j * nu];
+            let mid = &p[j * nu..(j + 1) * nu];
+            let next = &p[(j + 1) * nu..(j + 2) * nu];
+            for i in 0..nu {
+                let lap = (prev[i] + next[i] - mid[i] * 2.0) * bend_v[i * (nv - 2) + j - 1];
+                out_prev[i] += lap;
+                out_mid[i] -= lap * 2.0;
+                out_next[i] += lap;
+            }
         }
     }
 
-    /// Fills `inv_diag` from the system's diagonal.
+    /// Fills the spring blocks, `inv_diag` and the smoother's blocks from the linearised terms.
     pub fn build_preconditioner(&mut self, springs: &SpringSet) {
         let n = self.diag.len();
-        let mut d: Vec<Vec3> = self.diag.iter().map(|&m| Vec3::repeat(m)).collect();
-        for (di, &(c, nrm)) in d.iter_mut().zip(&self.drag) {
-            *di += nrm.component_mul(&nrm) * c;
+        self.blocks.clear();
+        self.blocks.extend(self.spring.iter().map(|&(k, s, d)| {
+            let t = k * (1.0 - s);
+            [
+                k * s + t * d.x * d.x,
+                t * d.x * d.y,
+                t * d.x * d.z,
+                k * s + t * d.y * d.y,
+                t * d.y * d.z,
+                k * s + t * d.z * d.z,
+            ]
+        }));
+        // A's diagonal blocks, and the absolute row sums of its off-diagonal blocks.
+        let mut diag: Vec<Mat3> = self.diag.iter().map(|&m| Mat3::identity() * m).collect();
+        let mut off = vec![Vec3::zeros(); n];
+        for (di, &(c, nrm)) in diag.iter_mut().zip(&self.drag) {
+            *di += nrm * nrm.transpose() * c;
         }
-        for (&[a, b], &(k, s, dir)) in springs.pairs.iter().zip(&self.spring) {
-            let block = (Vec3::repeat(s) + dir.component_mul(&dir) * (1.0 - s)) * k;
-            d[a as usize] += block;
-            d[b as usize] += block;
+        for (&[a, b], m) in springs.pairs.iter().zip(&self.blocks) {
+            let block = Mat3::new(m[0], m[1], m[2], m[1], m[3], m[4], m[2], m[4], m[5]);
+            diag[a as usize] += block;
+            diag[b as usize] += block;
+            let rows = Vec3::new(
+                m[0].abs() + m[1].abs() + m[2].abs(),
+                m[1].abs() + m[3].abs() + m[4].abs(),
+                m[2].abs() + m[4].abs() + m[5].abs(),
+            );
+            off[a as usize] += rows;
+            off[b as usize] += rows;
         }
+        // The stencil k w wᵀ with w = (1, −2, 1), times the identity.
         for (&[a, b, c], &k) in springs.bends.iter().zip(&self.bend) {
-            d[a as usize] += Vec3::repeat(k);
-            d[c as usize] += Vec3::repeat(k);
-            d[b as usize] += Vec3::repeat(4.0 * k);
+            for (i, w_ii, w_off) in [(a, 1.0, 3.0), (b, 4.0, 4.0), (c, 1.0, 3.0)] {
+                diag[i as usize] += Mat3::identity() * (w_ii * k);
+                off[i as usize] += Vec3::repeat(w_off * k);
+            }
         }
-        self.inv_diag.resize(n, Vec3::zeros());
-        for (inv, di) in self.inv_diag.iter_mut().zip(&d) {
-            *inv = di.map(|v| 1.0 / v);
+        self.inv_diag.clear();
+        self.inv_diag
+            .extend(diag.iter().map(|d| d.diagonal().map(|v| 1.0 / v)));
+        // The off-diagonal blocks E satisfy −D₁ ≤ E ≤ D₁ with D₁ their row sums, so
+        // A ≤ B + D₁ and the sweep with B + D₁/2 is convergent (2 (B + D₁/2) − A > 0); where D₁
+        // is small the sweep is nearly an exact block solve.
+        self.smoother_blocks.clear();
+        self.smoother_blocks.extend(
+            diag.iter()
+                .zip(&off)
+                .map(|(b, o)| b + Mat3::from_diagonal(&(o * SMOOTHER_OFF_DIAGONAL))),
+        );
+    }
+
+    /// Inverts the smoother's blocks on the free components: constrained rows and columns
+    /// become zero, so the smoother leaves constrained components alone and is the exact
+    /// inverse of each block on the rest.
+    pub fn prepare_smoother(&mut self) {
+        self.smoother.clear();
+        self.smoother
+            .extend(
+                self.smoother_blocks
+                    .iter()
+                    .zip(&self.constraint)
+                    .map(|(m, k)| match k {
+                        Constraint::Free => m.try_inverse().unwrap_or_else(Mat3::zeros),
+                        Constraint::Ground => {
+                            // The x–z block alone.
+                            let det = m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(2, 0)];
+                            if det > 0.0 {
+                                Mat3::new(
+                                    m[(2, 2)] / det,
+                                    0.0,
+                                    -m[(0, 2)] / det,
+                                    0.0,
+                                    0.0,
+                                    0.0,
+                                    -m[(2, 0)] / det,
+                                    0.0,
+                                    m[(0, 0)] / det,
+                                )
+                            } else {
+                                Mat3::zeros()
+                            }
+                        }
+                        Constraint::Fixed => Mat3::zeros(),
+                    }),
+            );
+    }
+
+    /// `z = M r` for a filtered `r`: the multigrid V-cycle where the grid has coarse levels,
+    /// Jacobi otherwise.
+    fn precondition(&self, springs: &SpringSet, mg: &mut Multigrid, r: &[Vec3], z: &mut [Vec3]) {
+        if mg.is_empty() {
+            for ((zi, ri), (inv, k)) in z
+                .iter_mut()
+                .zip(r)
+                .zip(self.inv_diag.iter().zip(&self.constraint))
+            {
+                *zi = k.filter(ri.component_mul(inv));
+            }
+        } else {
+            mg.precondition(self, springs, r, z);
         }
     }
 
     /// Solves `A Δv = b` for the free components, with the constrained components of `dv` held at
-    /// the values it comes in with (Baraff & Witkin's filtered PCG). Stops when the preconditioned
-    /// residual falls below `tol` relative to the right-hand side's.
+    /// the values it comes in with (Baraff & Witkin's filtered PCG), preconditioned by `mg`
+    /// (whose coarse levels must be linearised and constrained like this system). Stops when the
+    /// residual in the Jacobi norm falls below `tol` relative to the right-hand side's.
+    #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &self,
         springs: &SpringSet,
+        mg: &mut Multigrid,
         b: &[Vec3],
         dv: &mut [Vec3],
         tol: Real,
@@ -142,37 +380,23 @@ impl ImplicitSystem {
             v.resize(n, Vec3::zeros());
         }
         let CgScratch { r, c, q, s } = cg;
-        let filter = |v: &mut [Vec3]| {
-            for (x, k) in v.iter_mut().zip(&self.constraint) {
-                *x = k.filter(*x);
-            }
-        };
-        let precondition = |r: &[Vec3], z: &mut [Vec3]| {
-            for ((zi, ri), (inv, k)) in z
-                .iter_mut()
-                .zip(r)
-                .zip(self.inv_diag.iter().zip(&self.constraint))
-            {
-                *zi = k.filter(ri.component_mul(inv));
-            }
-        };
         // The stopping test compares the residual with the right-hand side, both measured in
-        // the preconditioner's norm.
+        // the Jacobi norm `rᵀ D⁻¹ r` whatever preconditions the solve, so that `tol` means what
+        // it means for plain Jacobi-preconditioned CG and a stronger preconditioner changes
+        // only the cost, not the accuracy.
         r.copy_from_slice(b);
-        filter(r);
-        precondition(r, s);
-        let threshold = tol * tol * dot(r, s);
-        self.apply(springs, dv, q);
-        for ((ri, bi), qi) in r.iter_mut().zip(b).zip(q.iter()) {
-            *ri = bi - qi;
-        }
-        filter(r);
-        precondition(r, c);
-        let mut delta = dot(r, c);
+        self.filter(r);
+        let threshold = tol * tol * self.jacobi_norm2(r);
+        self.residual(springs, b, dv, r);
         let mut stats = SolveStats {
             iterations: 0,
-            converged: delta <= threshold,
+            converged: self.jacobi_norm2(r) <= threshold,
         };
+        if stats.converged {
+            return stats;
+        }
+        self.precondition(springs, mg, r, c);
+        let mut delta = dot(r, c);
         while !stats.converged && stats.iterations < max_iterations {
             self.apply(springs, c, q);
             let mut cq = 0.0;
@@ -184,28 +408,83 @@ impl ImplicitSystem {
                 break;
             }
             let alpha = delta / cq;
-            let delta_old = delta;
-            delta = 0.0;
-            for ((((x, ci), ri), qi), (si, inv)) in dv
+            let mut residual = 0.0;
+            for ((((x, ci), ri), qi), inv) in dv
                 .iter_mut()
                 .zip(c.iter())
                 .zip(r.iter_mut())
                 .zip(q.iter())
-                .zip(s.iter_mut().zip(&self.inv_diag))
+                .zip(&self.inv_diag)
             {
                 *x += ci * alpha;
                 *ri -= qi * alpha;
-                // r is already filtered, so its preconditioned image needs no filter.
-                *si = ri.component_mul(inv);
-                delta += ri.dot(si);
+                residual += ri.dot(&ri.component_mul(inv));
             }
+            stats.iterations += 1;
+            stats.converged = residual <= threshold;
+            if stats.converged {
+                break;
+            }
+            self.precondition(springs, mg, r, s);
+            let delta_old = delta;
+            delta = dot(r, s);
             let beta = delta / delta_old;
             for (ci, si) in c.iter_mut().zip(s.iter()) {
                 *ci = si + *ci * beta;
             }
-            stats.iterations += 1;
-            stats.converged = delta <= threshold;
         }
         stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{ClothGrid, Fabric};
+
+    /// The row-sliced `apply_stiffness` agrees with a plain loop over the springs' and
+    /// stencils' particle indices, on grids with sides from 2 up.
+    #[test]
+    fn apply_stiffness_matches_the_element_loop() {
+        for (nu, nv) in [(2, 2), (2, 5), (5, 2), (3, 3), (7, 4)] {
+            let grid = ClothGrid::new(nu, nv, 1.0, 0.7);
+            let springs = SpringSet::new(&grid, &Fabric::default());
+            let x: Vec<Vec3> = grid
+                .flat_positions(&Default::default())
+                .iter()
+                .enumerate()
+                .map(|(i, p)| p * 1.1 + Vec3::new(0.0, 0.05 * (i as Real).sin(), 0.0))
+                .collect();
+            let mass = vec![0.01; grid.len()];
+            let mut system = ImplicitSystem::default();
+            system.linearise(&springs, &mass, &x, 0.01, 0.1);
+            system.build_preconditioner(&springs);
+            let v: Vec<Vec3> = (0..grid.len())
+                .map(|i| {
+                    let t = i as Real;
+                    Vec3::new(t.cos(), (2.0 * t).sin(), (0.5 * t).cos())
+                })
+                .collect();
+            let mut expected = vec![Vec3::zeros(); grid.len()];
+            for (&[a, b], m) in springs.pairs.iter().zip(&system.blocks) {
+                let y = block_mul(m, v[a as usize] - v[b as usize]);
+                expected[a as usize] += y;
+                expected[b as usize] -= y;
+            }
+            for (&[a, b, c], &k) in springs.bends.iter().zip(&system.bend) {
+                let lap = (v[a as usize] + v[c as usize] - v[b as usize] * 2.0) * k;
+                expected[a as usize] += lap;
+                expected[c as usize] += lap;
+                expected[b as usize] -= lap * 2.0;
+            }
+            let mut got = vec![Vec3::zeros(); grid.len()];
+            system.apply_stiffness(&springs, &v, &mut got);
+            for (g, e) in got.iter().zip(&expected) {
+                assert!(
+                    (g - e).norm() <= 1e-12 * (1.0 + e.norm()),
+                    "{nu}x{nv}: {g} vs {e}"
+                );
+            }
+        }
     }
 }
