@@ -29,6 +29,41 @@ pub enum Command {
     Simulate(SimulateArgs),
     /// Fit the fabric parameters and the driven points' motion to a scene's silhouettes.
     Fit(FitArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Time the fit on a synthetic lift-corner scene, with each saving on and off, and score
+    /// it against the truth.
+    Fit(BenchFitArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchFitArgs {
+    /// Particles along each side of the cloth.
+    #[arg(long, default_value_t = 20)]
+    pub resolution: usize,
+    /// Frames of the synthetic clip (25 fps; the motion spans the whole clip).
+    #[arg(long, default_value_t = 100)]
+    pub frames: u32,
+    /// Threads evaluating fabric candidates.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub threads: u32,
+    /// Most fabric candidates per fit.
+    #[arg(long, default_value_t = 40)]
+    pub max_evaluations: u64,
+    /// Estimate the first pose instead of giving it.
+    #[arg(long)]
+    pub estimate_pose: bool,
+    /// Only the default configuration.
+    #[arg(long)]
+    pub quick: bool,
+    /// Also write the table as CSV here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -191,6 +226,27 @@ mod tests {
             (8, Some(10), true)
         );
         assert!(parse(&["fit", "s", "--out", "o", "--threads", "0"]).is_err());
+    }
+
+    #[test]
+    fn bench_fit_flags() {
+        let cli = parse(&[
+            "bench",
+            "fit",
+            "--resolution",
+            "10",
+            "--frames",
+            "40",
+            "--quick",
+        ]);
+        let Command::Bench(BenchCommand::Fit(b)) = cli.unwrap().command else {
+            panic!("not bench fit")
+        };
+        assert_eq!(
+            (b.resolution, b.frames, b.threads, b.quick),
+            (10, 40, 2, true)
+        );
+        assert!(parse(&["bench", "fit", "--threads", "0"]).is_err());
     }
 
     #[test]
