@@ -5,9 +5,7 @@ use std::sync::Arc;
 use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_cloth::pipeline::{
-    render_masks, simulate_frames, FrameEvaluator, FrameScorer, Observations,
-};
+use clothfit_cloth::pipeline::{FrameEvaluator, FrameScorer, Observations};
 use clothfit_cloth::scene::SceneData;
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 
@@ -21,14 +19,7 @@ fn small_scene() -> (SceneData, Vec<Vec<Vec3>>, Vec<Vec<Vec3>>, Fabric) {
         ..Default::default()
     };
     let synth = lift_corner(&params).unwrap();
-    let frames =
-        simulate_frames(&synth.scene, &synth.fabric, &Pose::default(), &synth.driven).unwrap();
-    let masks = render_masks(&synth.scene, &frames);
-    let data = SceneData {
-        scene: synth.scene,
-        masks,
-        trajectories: vec![None],
-    };
+    let (data, frames) = synth.render(&Pose::default()).unwrap();
     (data, frames, synth.driven, synth.fabric)
 }
 

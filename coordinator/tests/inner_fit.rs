@@ -4,8 +4,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 use clothfit_cloth::model::Pose;
-use clothfit_cloth::pipeline::{render_masks, simulate_frames, Observations};
-use clothfit_cloth::scene::SceneData;
+use clothfit_cloth::pipeline::Observations;
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 use clothfit_coordinator::fit::{fit_frames, InnerConfig};
 
@@ -37,14 +36,7 @@ fn the_inner_fit_tracks_the_corner_with_the_true_fabric() {
         ..Default::default()
     };
     let synth = lift_corner(&params).unwrap();
-    let frames =
-        simulate_frames(&synth.scene, &synth.fabric, &Pose::default(), &synth.driven).unwrap();
-    let masks = render_masks(&synth.scene, &frames);
-    let data = SceneData {
-        scene: synth.scene.clone(),
-        masks,
-        trajectories: vec![None],
-    };
+    let (data, _) = synth.render(&Pose::default()).unwrap();
     let observations = Arc::new(Observations::new(&data));
     let fit = fit_frames(
         &data.scene,
@@ -85,7 +77,6 @@ fn the_inner_fit_tracks_the_corner_with_the_true_fabric() {
 
 #[test]
 fn the_pose_search_finds_where_the_cloth_lies() {
-    use clothfit_cloth::model::Fabric;
     use clothfit_coordinator::fit::{estimate_pose, symmetric_poses, PoseSearchConfig};
     let params = LiftCornerParams {
         resolution: 10,
@@ -100,13 +91,7 @@ fn the_pose_search_finds_where_the_cloth_lies() {
         yaw_deg: 20.0,
     };
     synth.scene.initial = clothfit_cloth::scene::InitialPose::Known(truth);
-    let frames = simulate_frames(&synth.scene, &Fabric::default(), &truth, &synth.driven).unwrap();
-    let masks = render_masks(&synth.scene, &frames);
-    let data = SceneData {
-        scene: synth.scene.clone(),
-        masks,
-        trajectories: vec![None],
-    };
+    let (data, _) = synth.render(&truth).unwrap();
     let observations = Arc::new(Observations::new(&data));
     let found = estimate_pose(&data.scene, &observations, &PoseSearchConfig::default());
     let close = symmetric_poses(&data.scene, &found.pose)

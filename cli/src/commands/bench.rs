@@ -8,7 +8,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_cloth::pipeline::{render_masks, simulate_frames, FrameScorer};
+use clothfit_cloth::pipeline::FrameScorer;
 use clothfit_cloth::scene::{CameraUse, InitialPose, SceneData};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 use clothfit_coordinator::apps::AppsConfig;
@@ -29,19 +29,12 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         ..LiftCornerParams::default()
     };
     let synth = lift_corner(&params).context("building the synthetic scene")?;
-    let truth_positions =
-        simulate_frames(&synth.scene, &synth.fabric, &Pose::default(), &synth.driven)
-            .context("simulating the synthetic scene")?;
-    let mut scene = synth.scene.clone();
+    let (mut data, truth_positions) = synth
+        .render(&Pose::default())
+        .context("simulating the synthetic scene")?;
     if args.estimate_pose {
-        scene.initial = InitialPose::Estimate;
+        data.scene.initial = InitialPose::Estimate;
     }
-    let masks = render_masks(&scene, &truth_positions);
-    let data = SceneData {
-        scene,
-        masks,
-        trajectories: vec![None],
-    };
     let base = FitConfig {
         threads: args.threads as usize,
         outer: AppsConfig {

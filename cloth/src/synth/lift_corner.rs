@@ -2,10 +2,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::camera::{Camera, CameraError};
-use crate::dynamics::SimParams;
+use crate::dynamics::{SimError, SimParams};
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::{ClothGrid, Fabric, FabricParam, Pose};
-use crate::scene::{CameraUse, DrivenPoint, FreeParam, InitialPose, Scene, SceneCamera};
+use crate::pipeline::{render_masks, simulate_frames};
+use crate::scene::{CameraUse, DrivenPoint, FreeParam, InitialPose, Scene, SceneCamera, SceneData};
 
 /// Settings of the `lift-corner` preset. Plain data with defaults.
 #[derive(Clone, Debug, PartialEq)]
@@ -49,6 +50,25 @@ pub struct SynthScene {
     pub fabric: Fabric,
     /// The true driven-point positions, `driven[frame][point]`.
     pub driven: Vec<Vec<Vec3>>,
+}
+
+impl SynthScene {
+    /// Simulates the scene with its true fabric and motion, the cloth starting flat in `pose`,
+    /// and renders every camera's masks: the scene's data as its directory would hold it, with
+    /// the true cloth positions per frame.
+    pub fn render(&self, pose: &Pose) -> Result<(SceneData, Vec<Vec<Vec3>>), SimError> {
+        let positions = simulate_frames(&self.scene, &self.fabric, pose, &self.driven)?;
+        let masks = render_masks(&self.scene, &positions);
+        let trajectories = vec![None; self.scene.driven.len()];
+        Ok((
+            SceneData {
+                scene: self.scene.clone(),
+                masks,
+                trajectories,
+            },
+            positions,
+        ))
+    }
 }
 
 const FPS: Real = 25.0;
