@@ -112,13 +112,19 @@ pub fn run(args: &FitArgs) -> Result<()> {
 }
 
 fn write_plots(out: &Path, result: &RunResult, outcome: &FitOutcome) {
-    let progress = |x: fn(&clothfit_coordinator::apps::HistoryEntry) -> f64| Series {
-        name: "best outer error".into(),
-        points: outcome
-            .history
-            .iter()
-            .map(|h| (x(h), h.best_value))
-            .collect(),
+    // The best error only changes at improvements: draw it as steps.
+    let progress = |x: fn(&clothfit_coordinator::apps::HistoryEntry) -> f64| {
+        let mut points: Vec<(f64, f64)> = Vec::new();
+        for h in &outcome.history {
+            if let Some(&(_, last)) = points.last() {
+                points.push((x(h), last));
+            }
+            points.push((x(h), h.best_value));
+        }
+        Series {
+            name: "best outer error".into(),
+            points,
+        }
     };
     let plots = [
         error_per_frame(out, result),
