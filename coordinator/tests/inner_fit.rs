@@ -10,7 +10,8 @@ use clothfit_coordinator::fit::{fit_frames, InnerConfig};
 
 const FRAMES: u32 = 40;
 
-/// The default inner settings; `CLOTHFIT_SMOOTHNESS` and `CLOTHFIT_LOOKAHEAD` override them
+/// The default inner settings; `CLOTHFIT_SMOOTHNESS`, `CLOTHFIT_LOOKAHEAD`,
+/// `CLOTHFIT_INITIAL_STEP` and `CLOTHFIT_TOLERANCE` override them
 /// for experiments (run with `--nocapture` to see the per-frame errors).
 fn inner_config() -> InnerConfig {
     let d = InnerConfig::default();
@@ -23,6 +24,8 @@ fn inner_config() -> InnerConfig {
     InnerConfig {
         smoothness: get("CLOTHFIT_SMOOTHNESS", d.smoothness),
         lookahead: get("CLOTHFIT_LOOKAHEAD", d.lookahead),
+        initial_step: get("CLOTHFIT_INITIAL_STEP", d.initial_step),
+        tolerance: get("CLOTHFIT_TOLERANCE", d.tolerance),
         ..d
     }
 }
@@ -61,10 +64,15 @@ fn the_inner_fit_tracks_the_corner_with_the_true_fabric() {
         );
     }
     let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+    println!(
+        "mean driven error {:.1} mm, {} evaluations",
+        1e3 * mean,
+        fit.evaluations
+    );
     // While the corner rises (the first 20 frames, 0.8 s) silhouettes pin it to about a
     // centimetre. Later the simulated cloth drifts from the true one and the per-frame search
     // follows the drift (errors of several centimetres); this guards the part that works and
-    // the overall level (measured: worst 24 mm over frames 0-19, mean 21 mm over 40 frames).
+    // the overall level (measured: worst 14 mm over frames 0-19, mean 17 mm over 40 frames).
     let worst = errors[..20].iter().copied().fold(0.0, f64::max);
     assert!(
         worst < 0.04,

@@ -22,9 +22,9 @@ pub struct FitConfig {
 pub struct InnerConfig {
     /// Half-width of the search box around the predicted driven position, m. Default 0.25.
     pub radius: f64,
-    /// First step, m. Default 0.03.
+    /// First step, m. Default 0.015: the motion's prediction is usually this close.
     pub initial_step: f64,
-    /// Step tolerance, m: the search stops below it. Default 0.001.
+    /// Step tolerance, m: the search stops below it. Default 0.002 (under a pixel at 2 m).
     pub tolerance: f64,
     /// Most simulations per frame. Default 300.
     pub max_evaluations: u64,
@@ -44,8 +44,8 @@ impl Default for InnerConfig {
     fn default() -> Self {
         InnerConfig {
             radius: 0.25,
-            initial_step: 0.03,
-            tolerance: 0.001,
+            initial_step: 0.015,
+            tolerance: 0.002,
             max_evaluations: 300,
             warm_start: true,
             smoothness: 0.0,
