@@ -22,22 +22,19 @@ pub fn run(args: &FitArgs) -> Result<()> {
     if args.estimate_pose {
         data.scene.initial = InitialPose::Estimate;
     }
+    let defaults = FitConfig::default();
     let config = FitConfig {
         threads: args.threads as usize,
         frames: args.frames,
         early_abandon: !args.no_early_abandon,
         inner: InnerConfig {
             warm_start: !args.no_warm_start,
-            ..InnerConfig::default()
+            ..defaults.inner
         },
-        ..FitConfig::default()
-    };
-    let config = FitConfig {
         outer: clothfit_coordinator::apps::AppsConfig {
             max_evaluations: Some(args.max_evaluations),
-            ..config.outer.clone()
+            ..defaults.outer
         },
-        ..config
     };
     let cancel = Arc::new(AtomicBool::new(false));
     {

@@ -87,7 +87,7 @@ pub fn fit_frames(
             config,
         );
         fit.evaluations += outcome.evaluations;
-        let Some((targets, outcome_error)) = outcome.best else {
+        let Some((targets, _search_value)) = outcome.best else {
             fit.failure = Some(format!("frame {frame}: {}", outcome.reason));
             fit.total_error = f64::INFINITY;
             return fit;
@@ -104,7 +104,6 @@ pub fn fit_frames(
                 return fit;
             }
         };
-        let _ = outcome_error;
         fit.evaluations += 1;
         state = Arc::new(ev.state().clone());
         drop(ev);
