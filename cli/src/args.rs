@@ -64,6 +64,19 @@ pub struct BenchFitArgs {
     /// Also write the table as CSV here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
+    /// Instead of the savings, sweep the knobs that trade time for accuracy: fit the scene
+    /// (made at --resolution with 4 substeps) at each of --resolutions × --substeps.
+    #[arg(long)]
+    pub sweep: bool,
+    /// Simulation grids the sweep fits with (particles per side).
+    #[arg(long, value_delimiter = ',', default_values_t = [8, 12, 16, 20])]
+    pub resolutions: Vec<usize>,
+    /// Substeps per frame the sweep fits with.
+    #[arg(long, value_delimiter = ',', default_values_t = [2, 4])]
+    pub substeps: Vec<u32>,
+    /// With --sweep: also plot wall time against validation IoU here (PNG).
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -247,6 +260,22 @@ mod tests {
             (10, 40, 2, true)
         );
         assert!(parse(&["bench", "fit", "--threads", "0"]).is_err());
+        let cli = parse(&[
+            "bench",
+            "fit",
+            "--sweep",
+            "--resolutions",
+            "6,10",
+            "--substeps",
+            "1",
+        ]);
+        let Command::Bench(BenchCommand::Fit(b)) = cli.unwrap().command else {
+            panic!("not bench fit")
+        };
+        assert_eq!(
+            (b.sweep, b.resolutions, b.substeps),
+            (true, vec![6, 10], vec![1])
+        );
     }
 
     #[test]
