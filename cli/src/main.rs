@@ -1,6 +1,7 @@
 //! `clothfit`: the command-line front end. Parses flags, sets up logging, runs a subcommand and
 //! turns its error into a message and an exit code.
 
+mod accuracy;
 mod args;
 mod commands;
 mod fabric_spec;

@@ -2,6 +2,7 @@
 //! switched on and off, and scored against the truth.
 
 use std::io::Write;
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
@@ -11,10 +12,11 @@ use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{ClothGrid, Fabric, Pose};
 use clothfit_cloth::pipeline::FrameScorer;
 use clothfit_cloth::scene::{CameraUse, InitialPose, SceneData};
-use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+use clothfit_cloth::synth::{lift_corner, LiftCornerParams, SynthScene};
 use clothfit_coordinator::apps::AppsConfig;
 use clothfit_coordinator::fit::{fit, FitConfig, FitOutcome, InnerConfig};
 
+use crate::accuracy::{driven_errors, mean, percent_error, vertex_error};
 use crate::args::BenchFitArgs;
 use crate::plots::{line_plot, Series};
 
@@ -24,30 +26,68 @@ struct Variant {
     config: FitConfig,
 }
 
+/// The synthetic scene both modes fit, rendered in memory, and the settings they start from.
+struct Setup {
+    synth: SynthScene,
+    data: SceneData,
+    truth_positions: Vec<Vec<Vec3>>,
+    config: FitConfig,
+}
+
+impl Setup {
+    fn new(args: &BenchFitArgs) -> Result<Setup> {
+        let params = LiftCornerParams {
+            resolution: args.resolution,
+            frames: args.frames,
+            ..LiftCornerParams::default()
+        };
+        let synth = lift_corner(&params).context("building the synthetic scene")?;
+        let (mut data, truth_positions) = synth
+            .render(&Pose::default())
+            .context("simulating the synthetic scene")?;
+        if args.estimate_pose {
+            data.scene.initial = InitialPose::Estimate;
+        }
+        let config = FitConfig {
+            threads: args.threads as usize,
+            outer: AppsConfig {
+                max_evaluations: Some(args.max_evaluations),
+                ..FitConfig::default().outer
+            },
+            ..FitConfig::default()
+        };
+        Ok(Setup {
+            synth,
+            data,
+            truth_positions,
+            config,
+        })
+    }
+
+    fn truth(&self) -> Truth<'_> {
+        Truth {
+            fabric: &self.synth.fabric,
+            driven: &self.synth.driven,
+            positions: &self.truth_positions,
+            grid: &self.synth.scene.grid,
+        }
+    }
+}
+
+/// Writes CSV lines to `path`, when one is given.
+fn write_csv(path: Option<&Path>, lines: &[String]) -> Result<()> {
+    let Some(path) = path else { return Ok(()) };
+    let mut f =
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    writeln!(f, "{}", lines.join("\n")).with_context(|| format!("writing {}", path.display()))
+}
+
 pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
     if args.sweep {
         return run_sweep(args);
     }
-    let params = LiftCornerParams {
-        resolution: args.resolution,
-        frames: args.frames,
-        ..LiftCornerParams::default()
-    };
-    let synth = lift_corner(&params).context("building the synthetic scene")?;
-    let (mut data, truth_positions) = synth
-        .render(&Pose::default())
-        .context("simulating the synthetic scene")?;
-    if args.estimate_pose {
-        data.scene.initial = InitialPose::Estimate;
-    }
-    let base = FitConfig {
-        threads: args.threads as usize,
-        outer: AppsConfig {
-            max_evaluations: Some(args.max_evaluations),
-            ..FitConfig::default().outer
-        },
-        ..FitConfig::default()
-    };
+    let setup = Setup::new(args)?;
+    let (data, base) = (&setup.data, &setup.config);
     let variants = [
         Variant {
             name: "default",
@@ -111,15 +151,9 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         "IoU min"
     );
     for v in selected {
-        let outcome = fit(&data, &v.config, |_| {}, Arc::new(AtomicBool::new(false)))
+        let outcome = fit(data, &v.config, |_| {}, Arc::new(AtomicBool::new(false)))
             .with_context(|| format!("fit `{}`", v.name))?;
-        let truth = Truth {
-            fabric: &synth.fabric,
-            driven: &synth.driven,
-            positions: &truth_positions,
-            grid: &synth.scene.grid,
-        };
-        let m = measure(&data, &outcome, &truth)?;
+        let m = measure(data, &outcome, &setup.truth())?;
         let ms_per_inner = 1e3 * outcome.wall.as_secs_f64() * args.threads as f64
             / outcome.inner_evaluations.max(1) as f64;
         println!(
@@ -143,11 +177,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             m.iou_min
         ));
     }
-    if let Some(path) = &args.csv {
-        let mut f =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        writeln!(f, "{}", csv.join("\n")).with_context(|| format!("writing {}", path.display()))?;
-    }
+    write_csv(args.csv.as_deref(), &csv)?;
     println!(
         "ms/inn: wall time × threads per one-frame simulation (a look-ahead evaluation runs two)"
     );
@@ -174,32 +204,14 @@ struct Truth<'a> {
 /// Accuracy of a fit against the truth. The fit's grid may differ from the truth's: its
 /// vertices are compared with the true surface at the same (u, v).
 fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> Result<Accuracy> {
-    let (fabric, driven, truth_grid) = (truth.fabric, truth.driven, truth.grid);
-    let truth = truth.positions;
-    let pct = |a: f64, b: f64| 100.0 * (a / b - 1.0);
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let driven_err: Vec<f64> = outcome
-        .best
-        .driven
-        .iter()
-        .zip(driven)
-        .flat_map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).norm()))
-        .collect();
-    let (grid, truth_grid) = (&data.scene.grid, truth_grid);
+    let driven_err = driven_errors(&outcome.best.driven, truth.driven);
     let vertex_err: Vec<f64> = outcome
         .best
         .positions
         .iter()
-        .zip(truth)
-        .map(|(a, b)| {
-            a.iter()
-                .enumerate()
-                .map(|(k, p)| {
-                    let (u, v) = grid.uv(k);
-                    (p - sample(truth_grid, b, u, v)).norm()
-                })
-                .sum::<f64>()
-                / a.len() as f64
+        .zip(truth.positions)
+        .map(|(found, true_positions)| {
+            vertex_error(&data.scene.grid, found, truth.grid, true_positions)
         })
         .collect();
     let mut scorer = FrameScorer::new(data);
@@ -212,8 +224,8 @@ fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> Result<Accu
         }
     }
     Ok(Accuracy {
-        stretch_pct: pct(outcome.fabric.stretch, fabric.stretch),
-        bend_pct: pct(outcome.fabric.bend, fabric.bend),
+        stretch_pct: percent_error(outcome.fabric.stretch, truth.fabric.stretch),
+        bend_pct: percent_error(outcome.fabric.bend, truth.fabric.bend),
         driven_mm: 1e3 * mean(&driven_err),
         vertex_mm: 1e3 * mean(&vertex_err),
         iou_mean: mean(&ious),
@@ -221,48 +233,11 @@ fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> Result<Accu
     })
 }
 
-/// The true surface at texture coordinates (u, v): bilinear in its grid.
-fn sample(grid: &ClothGrid, positions: &[Vec3], u: f64, v: f64) -> Vec3 {
-    let fu = u.clamp(0.0, 1.0) * (grid.nu - 1) as f64;
-    let fv = v.clamp(0.0, 1.0) * (grid.nv - 1) as f64;
-    let (i, j) = (
-        (fu as usize).min(grid.nu - 2),
-        (fv as usize).min(grid.nv - 2),
-    );
-    let (a, b) = (fu - i as f64, fv - j as f64);
-    let at = |i, j| positions[grid.index(i, j)];
-    at(i, j) * ((1.0 - a) * (1.0 - b))
-        + at(i + 1, j) * (a * (1.0 - b))
-        + at(i, j + 1) * ((1.0 - a) * b)
-        + at(i + 1, j + 1) * (a * b)
-}
-
 /// `--sweep`: the scene made once at the requested resolution with 4 substeps, then fitted with
 /// every combination of simulation grid and substeps, so a user can pick an operating point.
 fn run_sweep(args: &BenchFitArgs) -> Result<()> {
-    let params = LiftCornerParams {
-        resolution: args.resolution,
-        frames: args.frames,
-        ..LiftCornerParams::default()
-    };
-    let synth = lift_corner(&params).context("building the synthetic scene")?;
-    let (observed, truth_positions) = synth
-        .render(&Pose::default())
-        .context("simulating the synthetic scene")?;
-    let truth = Truth {
-        fabric: &synth.fabric,
-        driven: &synth.driven,
-        positions: &truth_positions,
-        grid: &synth.scene.grid,
-    };
-    let config = FitConfig {
-        threads: args.threads as usize,
-        outer: AppsConfig {
-            max_evaluations: Some(args.max_evaluations),
-            ..FitConfig::default().outer
-        },
-        ..FitConfig::default()
-    };
+    let setup = Setup::new(args)?;
+    let (truth, config, grid) = (setup.truth(), &setup.config, &setup.synth.scene.grid);
     println!(
         "lift-corner made at {n}×{n} with 4 substeps, {} frames; fitted with {} threads, ≤ {} fabric candidates",
         args.frames,
@@ -279,18 +254,11 @@ fn run_sweep(args: &BenchFitArgs) -> Result<()> {
     for &substeps in &args.substeps {
         let mut points = Vec::new();
         for &n in &args.resolutions {
-            let mut data = observed.clone();
-            data.scene.grid = ClothGrid::new(
-                n.max(2),
-                n.max(2),
-                synth.scene.grid.width,
-                synth.scene.grid.height,
-            );
+            // Setup already applied --estimate-pose to the scene.
+            let mut data = setup.data.clone();
+            data.scene.grid = ClothGrid::new(n.max(2), n.max(2), grid.width, grid.height);
             data.scene.sim.substeps = Substeps::Fixed(substeps.max(1));
-            if args.estimate_pose {
-                data.scene.initial = InitialPose::Estimate;
-            }
-            let outcome = fit(&data, &config, |_| {}, Arc::new(AtomicBool::new(false)))
+            let outcome = fit(&data, config, |_| {}, Arc::new(AtomicBool::new(false)))
                 .with_context(|| format!("fit at {n}×{n}, {substeps} substeps"))?;
             let m = measure(&data, &outcome, &truth)?;
             let wall = outcome.wall.as_secs_f64();
@@ -323,11 +291,7 @@ fn run_sweep(args: &BenchFitArgs) -> Result<()> {
             points,
         });
     }
-    if let Some(path) = &args.csv {
-        let mut f =
-            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        writeln!(f, "{}", csv.join("\n")).with_context(|| format!("writing {}", path.display()))?;
-    }
+    write_csv(args.csv.as_deref(), &csv)?;
     if let Some(path) = &args.plot {
         line_plot(
             path,

@@ -12,6 +12,7 @@ use clothfit_coordinator::fit::{fit, FitConfig, FitOutcome, InnerConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
 
+use crate::accuracy::{driven_errors, mean, percent_error, vertex_error};
 use crate::args::FitArgs;
 use crate::output::mesh_path;
 use crate::plots::{error_per_frame, line_plot, Series};
@@ -165,46 +166,34 @@ fn truth_report(
             f.param.name(),
             found,
             true_value,
-            100.0 * (found / true_value - 1.0)
+            percent_error(found, true_value)
         ));
     }
-    let driven_err: Vec<f64> = outcome
-        .best
-        .driven
-        .iter()
-        .zip(&driven)
-        .flat_map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).norm()))
-        .collect();
+    let driven_err = driven_errors(&outcome.best.driven, &driven);
     if !driven_err.is_empty() {
-        let mean = driven_err.iter().sum::<f64>() / driven_err.len() as f64;
         let max = driven_err.iter().copied().fold(0.0, f64::max);
         lines.push(format!(
             "  driven points: mean error {:.1} mm, max {:.1} mm",
-            1e3 * mean,
+            1e3 * mean(&driven_err),
             1e3 * max
         ));
     }
+    // The true meshes are compared when they have the scene's grid (as synthetic scenes do).
+    let grid = &data.scene.grid;
     let mut vertex = Vec::new();
     for (frame, positions) in outcome.best.positions.iter().enumerate() {
         let Ok((true_positions, _)) = read_obj(&mesh_path(&truth, frame as u32)) else {
             break;
         };
-        if true_positions.len() != positions.len() {
+        if true_positions.len() != grid.len() {
             break;
         }
-        let mean = positions
-            .iter()
-            .zip(&true_positions)
-            .map(|(p, q)| (p - q).norm())
-            .sum::<f64>()
-            / positions.len() as f64;
-        vertex.push(mean);
+        vertex.push(vertex_error(grid, positions, grid, &true_positions));
     }
     if !vertex.is_empty() {
-        let mean = vertex.iter().sum::<f64>() / vertex.len() as f64;
         lines.push(format!(
             "  mean vertex distance to the true mesh: {:.1} mm",
-            1e3 * mean
+            1e3 * mean(&vertex)
         ));
     }
     let validate: Vec<f64> = result
@@ -218,9 +207,11 @@ fn truth_report(
         })
         .collect();
     if !validate.is_empty() {
-        let mean = validate.iter().sum::<f64>() / validate.len() as f64;
         let min = validate.iter().copied().fold(1.0, f64::min);
-        lines.push(format!("  validation IoU: mean {mean:.4}, min {min:.4}"));
+        lines.push(format!(
+            "  validation IoU: mean {:.4}, min {min:.4}",
+            mean(&validate)
+        ));
     }
     Some(format!("against the truth:\n{}", lines.join("\n")))
 }
