@@ -19,7 +19,7 @@ if ((${#need_apt[@]})); then
 fi
 
 # The workspace needs a recent toolchain (see rust-version in Cargo.toml).
-required="1.85"
+required="1.90"
 have="$(rustc --version | awk '{print $2}')"
 if [ "$(printf '%s\n%s\n' "$required" "$have" | sort -V | head -n1)" != "$required" ]; then
     echo "setup: rustc $have is older than $required; install a newer toolchain (e.g. rustup)" >&2

@@ -32,6 +32,120 @@ pub enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Run the coordinator service: fitting jobs, their store and the worker pool.
+    Coordinator(CoordinatorArgs),
+    /// Run a worker that evaluates candidate fabrics for a coordinator.
+    Worker(clothfit_worker::cli::WorkerArgs),
+    /// Submit a scene to a coordinator as a fitting job; prints the job id.
+    Submit(SubmitArgs),
+    /// Follow a job's progress until it finishes.
+    Watch(JobArgs),
+    /// Fetch a finished job's result into a result directory.
+    Result(ResultArgs),
+    /// List a coordinator's jobs.
+    Jobs(ConnectArgs),
+    /// Cancel a job; its best result so far stays available.
+    Cancel(JobArgs),
+    /// Synthesise the lift-corner scene and fit it with a local coordinator and worker
+    /// processes, then report the accuracy against the truth.
+    Demo(DemoArgs),
+}
+
+/// Where the coordinator is.
+#[derive(Debug, Args, Clone)]
+pub struct ConnectArgs {
+    /// The coordinator's URL.
+    #[arg(long, env = "CLOTHFIT_COORDINATOR", default_value = "http://127.0.0.1:50051")]
+    pub coordinator: String,
+}
+
+#[derive(Debug, Args)]
+pub struct CoordinatorArgs {
+    /// Address to serve on (port 0 picks a free port).
+    #[arg(long, default_value = "127.0.0.1:50051")]
+    pub listen: std::net::SocketAddr,
+    /// Directory of the job store; jobs survive restarts through it.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// How often workers heartbeat, ms.
+    #[arg(long, default_value_t = 1000)]
+    pub heartbeat_ms: u64,
+    /// Drop a worker silent this long, ms, and move its work.
+    #[arg(long, default_value_t = 5000)]
+    pub worker_timeout_ms: u64,
+    /// Longest one evaluation may take on a worker before it moves to another, s.
+    #[arg(long, default_value_t = 900.0)]
+    pub eval_deadline_s: f64,
+    /// Largest gRPC message accepted or sent, MiB (a submitted scene travels in one).
+    #[arg(long, default_value_t = 256)]
+    pub max_message_mib: usize,
+}
+
+#[derive(Debug, Args)]
+pub struct SubmitArgs {
+    /// Scene directory (holding scene.toml).
+    pub scene: PathBuf,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    /// Follow the job until it finishes.
+    #[arg(long)]
+    pub watch: bool,
+    /// A label for listings.
+    #[arg(long, default_value = "")]
+    pub name: String,
+    /// Fit only the first N frames.
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Most fabric candidates the outer search evaluates.
+    #[arg(long)]
+    pub max_evaluations: Option<u32>,
+    /// Estimate the first pose from frame 0 even when the scene gives it.
+    #[arg(long)]
+    pub estimate_pose: bool,
+    /// Evaluate every fabric candidate to the end (no early abandonment).
+    #[arg(long)]
+    pub no_early_abandon: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct JobArgs {
+    /// The job's id (from `clothfit submit` or `clothfit jobs`).
+    pub job: String,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+}
+
+#[derive(Debug, Args)]
+pub struct ResultArgs {
+    /// The job's id.
+    pub job: String,
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    /// Directory to write the result to (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The scene directory, when it holds a `truth/` to report the accuracy against.
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Directory for the scene, the coordinator's store and the result.
+    #[arg(long, default_value = "clothfit-demo")]
+    pub out: PathBuf,
+    /// Worker processes to start.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub workers: u32,
+    /// Particles along each side of the cloth.
+    #[arg(long, default_value_t = 20)]
+    pub resolution: usize,
+    /// Frames of the clip (25 fps).
+    #[arg(long, default_value_t = 100)]
+    pub frames: u32,
+    /// Most fabric candidates the outer search evaluates.
+    #[arg(long, default_value_t = 40)]
+    pub max_evaluations: u32,
 }
 
 #[derive(Debug, Subcommand)]

@@ -24,6 +24,14 @@ fn main() -> ExitCode {
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Fit(a) => commands::fit::run(a),
         Command::Bench(BenchCommand::Fit(a)) => commands::bench::run_fit(a),
+        Command::Coordinator(a) => commands::service::run_coordinator(a),
+        Command::Worker(a) => clothfit_worker::cli::run(a.clone()),
+        Command::Submit(a) => commands::service::submit(a),
+        Command::Watch(a) => commands::service::watch(a),
+        Command::Result(a) => commands::service::result(a),
+        Command::Jobs(a) => commands::service::jobs(a),
+        Command::Cancel(a) => commands::service::cancel(a),
+        Command::Demo(a) => commands::demo::run(a),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

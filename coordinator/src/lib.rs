@@ -24,3 +24,4 @@
 
 pub mod apps;
 pub mod fit;
+pub mod service;

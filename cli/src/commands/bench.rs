@@ -14,7 +14,7 @@ use clothfit_cloth::pipeline::FrameScorer;
 use clothfit_cloth::scene::{CameraUse, InitialPose, SceneData};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams, SynthScene};
 use clothfit_coordinator::apps::AppsConfig;
-use clothfit_coordinator::fit::{fit, FitConfig, FitOutcome, InnerConfig};
+use clothfit_coordinator::fit::{fit_local, FitConfig, FitOutcome, InnerConfig};
 
 use crate::accuracy::{driven_errors, mean, percent_error, vertex_error};
 use crate::args::BenchFitArgs;
@@ -151,7 +151,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         "IoU min"
     );
     for v in selected {
-        let outcome = fit(data, &v.config, |_| {}, Arc::new(AtomicBool::new(false)))
+        let outcome = fit_local(data, &v.config, |_| {}, Arc::new(AtomicBool::new(false)))
             .with_context(|| format!("fit `{}`", v.name))?;
         let m = measure(data, &outcome, &setup.truth())?;
         let ms_per_inner = 1e3 * outcome.wall.as_secs_f64() * args.threads as f64
@@ -258,7 +258,7 @@ fn run_sweep(args: &BenchFitArgs) -> Result<()> {
             let mut data = setup.data.clone();
             data.scene.grid = ClothGrid::new(n.max(2), n.max(2), grid.width, grid.height);
             data.scene.sim.substeps = Substeps::Fixed(substeps.max(1));
-            let outcome = fit(&data, config, |_| {}, Arc::new(AtomicBool::new(false)))
+            let outcome = fit_local(&data, config, |_| {}, Arc::new(AtomicBool::new(false)))
                 .with_context(|| format!("fit at {n}×{n}, {substeps} substeps"))?;
             let m = measure(&data, &outcome, &truth)?;
             let wall = outcome.wall.as_secs_f64();

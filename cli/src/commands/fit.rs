@@ -8,7 +8,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clothfit_cloth::io::{load_scene, read_obj, read_truth_driven, read_truth_fabric};
 use clothfit_cloth::scene::{CameraUse, InitialPose, RunResult, SceneData};
-use clothfit_coordinator::fit::{fit, FitConfig, FitOutcome, InnerConfig};
+use clothfit_coordinator::fit::{fit_local, FitConfig, FitOutcome, InnerConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
 
@@ -62,11 +62,23 @@ pub fn run(args: &FitArgs) -> Result<()> {
             }
         }
     };
-    let outcome = fit(&data, &config, progress, Arc::clone(&cancel)).context("fitting")?;
+    let outcome = fit_local(&data, &config, progress, Arc::clone(&cancel)).context("fitting")?;
     bar.finish_and_clear();
     if outcome.cancelled {
         warn!("cancelled: writing the best result found so far");
     }
+    report(&args.out, Some(&args.scene), &data, &outcome, config.threads as u32)
+}
+
+/// Writes a fit's result directory and prints its summary, with the accuracy against the
+/// truth when `scene_dir` holds one.
+pub fn report(
+    out: &Path,
+    scene_dir: Option<&Path>,
+    data: &SceneData,
+    outcome: &FitOutcome,
+    workers: u32,
+) -> Result<()> {
     let run = RunFrames {
         fabric: outcome.fabric,
         pose: outcome.pose,
@@ -74,12 +86,12 @@ pub fn run(args: &FitArgs) -> Result<()> {
         positions: &outcome.best.positions,
         evaluations: outcome.outer_evaluations,
         wall_seconds: outcome.wall.as_secs_f64(),
-        workers: config.threads as u32,
+        workers,
     };
-    let result = write_run(&args.out, &data, &run)?;
-    write_plots(&args.out, &result, &outcome);
+    let result = write_run(out, data, &run)?;
+    write_plots(out, &result, outcome);
     info!(
-        out = %args.out.display(),
+        out = %out.display(),
         outer = outcome.outer_evaluations,
         abandoned = outcome.abandoned,
         inner = outcome.inner_evaluations,
@@ -103,7 +115,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
         outcome.inner_evaluations,
         outcome.wall.as_secs_f64()
     );
-    if let Some(report) = truth_report(&args.scene, &data, &result, &outcome) {
+    if let Some(report) = scene_dir.and_then(|dir| truth_report(dir, data, &result, outcome)) {
         println!("{report}");
     }
     Ok(())

@@ -1,6 +1,8 @@
 //! One module per subcommand, each with a `run`.
 
 pub mod bench;
+pub mod demo;
 pub mod fit;
+pub mod service;
 pub mod simulate;
 pub mod synth;

@@ -42,8 +42,11 @@ pub(crate) enum MaskReadError {
 }
 
 pub(crate) fn decode_mask(path: &Path) -> Result<BitMask, MaskReadError> {
-    let bytes = std::fs::read(path).map_err(MaskReadError::Io)?;
-    let img = image::load_from_memory_with_format(&bytes, ImageFormat::Png)
+    decode_mask_bytes(&std::fs::read(path).map_err(MaskReadError::Io)?)
+}
+
+pub(crate) fn decode_mask_bytes(bytes: &[u8]) -> Result<BitMask, MaskReadError> {
+    let img = image::load_from_memory_with_format(bytes, ImageFormat::Png)
         .map_err(MaskReadError::Decode)?;
     Ok(to_mask(&img))
 }

@@ -10,7 +10,10 @@ mod truth;
 
 pub use mask_png::{read_mask_png, write_mask_png};
 pub use obj::{read_obj, write_obj};
-pub use scene_dir::{load_scene, mask_path, write_scene, SCENE_FILE};
+pub use scene_dir::{
+    load_scene, load_scene_from, mask_file, mask_path, write_scene, InMemoryScene, SceneDir,
+    SceneFiles, SCENE_FILE,
+};
 pub use truth::{read_truth_driven, read_truth_fabric, write_truth_driven, write_truth_fabric};
 
 use std::fs::File;

@@ -1,3 +1,4 @@
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -6,8 +7,8 @@ use crate::raster::BitMask;
 use crate::scene::{Scene, SceneCamera, SceneData, SceneError};
 
 use super::csv::rows;
-use super::mask_png::{decode_mask, MaskReadError};
-use super::{create, read_text, write_error};
+use super::mask_png::{decode_mask_bytes, MaskReadError};
+use super::{create, write_error};
 
 /// The scene description's file name inside a scene directory.
 pub const SCENE_FILE: &str = "scene.toml";
@@ -16,21 +17,72 @@ const TRAJECTORY_HEADER: [&str; 4] = ["frame", "x", "y", "z"];
 
 /// Where a scene directory keeps camera `camera`'s silhouette of `frame`.
 pub fn mask_path(dir: &Path, camera: &str, frame: u32) -> PathBuf {
-    dir.join("masks")
+    dir.join(mask_file(camera, frame))
+}
+
+/// The silhouette's path relative to the scene directory.
+pub fn mask_file(camera: &str, frame: u32) -> PathBuf {
+    Path::new("masks")
         .join(camera)
         .join(format!("{frame:06}.png"))
+}
+
+/// Where a scene's files come from: a directory, or files that arrived over the network.
+pub trait SceneFiles {
+    /// The path that errors about `rel` name.
+    fn path(&self, rel: &Path) -> PathBuf;
+    /// The contents of `rel` (relative to the scene); `NotFound` when there is no such file.
+    fn read(&self, rel: &Path) -> std::io::Result<Vec<u8>>;
+}
+
+/// A scene directory on disk.
+pub struct SceneDir<'a>(pub &'a Path);
+
+impl SceneFiles for SceneDir<'_> {
+    fn path(&self, rel: &Path) -> PathBuf {
+        self.0.join(rel)
+    }
+
+    fn read(&self, rel: &Path) -> std::io::Result<Vec<u8>> {
+        std::fs::read(self.0.join(rel))
+    }
+}
+
+/// A scene's files held in memory, keyed by their path relative to the scene; errors name
+/// them under `origin` (e.g. "submitted scene").
+#[derive(Clone, Debug, Default)]
+pub struct InMemoryScene {
+    pub origin: PathBuf,
+    pub files: BTreeMap<PathBuf, Vec<u8>>,
+}
+
+impl SceneFiles for InMemoryScene {
+    fn path(&self, rel: &Path) -> PathBuf {
+        self.origin.join(rel)
+    }
+
+    fn read(&self, rel: &Path) -> std::io::Result<Vec<u8>> {
+        self.files
+            .get(rel)
+            .cloned()
+            .ok_or_else(|| std::io::Error::from(std::io::ErrorKind::NotFound))
+    }
 }
 
 /// Loads and checks a scene directory: `scene.toml`, every camera's masks for frames
 /// 0..frames-1, and the known driven trajectories.
 pub fn load_scene(dir: &Path) -> Result<SceneData, SceneError> {
-    let file = dir.join(SCENE_FILE);
-    let text = read_text(&file)?;
-    let scene = Scene::from_toml_str(&text, &file)?;
+    load_scene_from(&SceneDir(dir))
+}
+
+/// Loads and checks a scene from any source of its files, with the checks of [`load_scene`].
+pub fn load_scene_from(files: &impl SceneFiles) -> Result<SceneData, SceneError> {
+    let text = read_text(files, Path::new(SCENE_FILE))?;
+    let scene = Scene::from_toml_str(&text, &files.path(Path::new(SCENE_FILE)))?;
     let masks = scene
         .cameras
         .iter()
-        .map(|camera| load_masks(dir, camera, scene.frames))
+        .map(|camera| load_masks(files, camera, scene.frames))
         .collect::<Result<_, _>>()?;
     let trajectories = scene
         .driven
@@ -38,7 +90,7 @@ pub fn load_scene(dir: &Path) -> Result<SceneData, SceneError> {
         .map(|d| {
             d.trajectory
                 .as_ref()
-                .map(|rel| load_trajectory(&dir.join(rel), scene.frames))
+                .map(|rel| load_trajectory(files, rel, scene.frames))
                 .transpose()
         })
         .collect::<Result<_, _>>()?;
@@ -58,13 +110,31 @@ pub fn write_scene(dir: &Path, scene: &Scene) -> Result<(), SceneError> {
         .map_err(write_error(&path))
 }
 
-fn load_masks(dir: &Path, camera: &SceneCamera, frames: u32) -> Result<Vec<BitMask>, SceneError> {
+fn read_text(files: &impl SceneFiles, rel: &Path) -> Result<String, SceneError> {
+    let path = files.path(rel);
+    let bytes = files.read(rel).map_err(|source| SceneError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    String::from_utf8(bytes).map_err(|e| SceneError::Read {
+        path,
+        source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
+    })
+}
+
+fn load_masks(
+    files: &impl SceneFiles,
+    camera: &SceneCamera,
+    frames: u32,
+) -> Result<Vec<BitMask>, SceneError> {
     let name = &camera.name;
     let expected = (camera.camera.width(), camera.camera.height());
     (0..frames)
         .map(|frame| {
-            let path = mask_path(dir, name, frame);
-            let mask = decode_mask(&path).map_err(|e| match e {
+            let rel = mask_file(name, frame);
+            let path = files.path(&rel);
+            let bytes = files.read(&rel).map_err(MaskReadError::Io);
+            let mask = bytes.and_then(|b| decode_mask_bytes(&b)).map_err(|e| match e {
                 MaskReadError::Io(e) if e.kind() == std::io::ErrorKind::NotFound => {
                     SceneError::MissingMask {
                         camera: name.clone(),
@@ -106,8 +176,13 @@ fn load_masks(dir: &Path, camera: &SceneCamera, frames: u32) -> Result<Vec<BitMa
 
 /// Reads a `frame,x,y,z` trajectory covering frames 0..frames-1 (rows in any order; rows for
 /// later frames are allowed and ignored, so one file can serve shorter cuts of a scene).
-fn load_trajectory(path: &Path, frames: u32) -> Result<Vec<Vec3>, SceneError> {
-    let text = read_text(path)?;
+fn load_trajectory(
+    files: &impl SceneFiles,
+    rel: &Path,
+    frames: u32,
+) -> Result<Vec<Vec3>, SceneError> {
+    let text = read_text(files, rel)?;
+    let path = &files.path(rel);
     let mut positions: Vec<Option<Vec3>> = vec![None; frames as usize];
     for row in rows(path, &text, &TRAJECTORY_HEADER)? {
         let frame = row.uint(path, 0, "frame")?;

@@ -119,6 +119,28 @@ pub fn fit_frames(
     fit
 }
 
+/// The cloth positions of every frame when `driven` moves the driven points from `pose`: the
+/// same simulation, step for step, as the inner fit that found `driven`.
+pub fn replay(
+    scene: &Scene,
+    observations: &Arc<Observations>,
+    fabric: &Fabric,
+    pose: &Pose,
+    driven: &[Vec<Vec3>],
+) -> Result<Vec<Vec<Vec3>>, String> {
+    let mut evaluator = FrameEvaluator::new(scene, fabric, Arc::clone(observations));
+    let mut state = ClothState::at_rest(scene.grid.flat_positions(pose));
+    let mut positions = vec![state.positions.clone()];
+    for (frame, targets) in (1..).zip(driven.iter().skip(1)) {
+        evaluator
+            .evaluate(frame, &state, targets)
+            .map_err(|e| format!("replaying frame {frame}: {e}"))?;
+        state = evaluator.state().clone();
+        positions.push(state.positions.clone());
+    }
+    Ok(positions)
+}
+
 struct FrameOutcome {
     best: Option<(Vec<Vec3>, f64)>,
     evaluations: u64,

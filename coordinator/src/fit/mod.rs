@@ -5,9 +5,11 @@
 mod fit_config;
 mod inner_fit;
 mod pose_estimate;
+mod trial;
 mod two_layer;
 
 pub use fit_config::{FitConfig, InnerConfig};
-pub use inner_fit::{fit_frames, InnerFit};
+pub use inner_fit::{fit_frames, replay, InnerFit};
 pub use pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
-pub use two_layer::{fit, FitError, FitOutcome};
+pub use trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
+pub use two_layer::{fit, fit_local, FitError, FitOutcome};

@@ -1,16 +1,18 @@
+use std::future::Future;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::pipeline::Observations;
-use clothfit_cloth::scene::{InitialPose, SceneData};
+use clothfit_cloth::scene::{InitialPose, Scene, SceneData};
 
 use crate::apps::{
-    Apps, AppsError, EvalOutcome, HistoryEntry, LocalEvaluator, Problem, Progress, Variable,
+    Apps, AppsError, EvalOutcome, Evaluator, HistoryEntry, Problem, Progress, Variable,
 };
 
-use super::inner_fit::{fit_frames, InnerFit};
+use super::inner_fit::{replay, InnerFit};
+use super::trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 use super::FitConfig;
 
@@ -50,45 +52,70 @@ pub struct FitOutcome {
 }
 
 /// Fits the scene's free fabric parameters (outer pattern search) and, for each candidate, the
-/// driven points frame by frame (inner fit). The outer error is the sum of the frame errors of
-/// the fit cameras; each outer evaluation stops once its partial sum exceeds the incumbent's.
-/// `progress` sees every outer evaluation; setting `cancel` stops the fit early with the best
-/// result so far.
+/// driven points frame by frame (inner fit, a [`Trial`] run by `runner`). The outer error is
+/// the sum of the frame errors of the fit cameras; each outer evaluation stops once its
+/// partial sum exceeds the incumbent's. `progress` sees every outer evaluation; setting
+/// `cancel` stops the fit early with the best result so far.
 pub fn fit(
+    data: &SceneData,
+    config: &FitConfig,
+    runner: &impl TrialRunner,
+    progress: impl FnMut(&Progress) + Send + 'static,
+    cancel: Arc<AtomicBool>,
+) -> Result<FitOutcome, FitError> {
+    futures::executor::block_on(fit_async(data, config, runner, progress, cancel))
+}
+
+/// [`fit`] with its trials on `config.threads` local threads.
+pub fn fit_local(
     data: &SceneData,
     config: &FitConfig,
     progress: impl FnMut(&Progress) + Send + 'static,
     cancel: Arc<AtomicBool>,
 ) -> Result<FitOutcome, FitError> {
+    let runner = LocalTrials::new(
+        config.threads.max(1),
+        Arc::new(data.scene.clone()),
+        Arc::new(Observations::new(data)),
+        config.inner.clone(),
+        Arc::clone(&cancel),
+    )?;
+    fit(data, config, &runner, progress, cancel)
+}
+
+async fn fit_async(
+    data: &SceneData,
+    config: &FitConfig,
+    runner: &impl TrialRunner,
+    progress: impl FnMut(&Progress) + Send + 'static,
+    cancel: Arc<AtomicBool>,
+) -> Result<FitOutcome, FitError> {
     let started = Instant::now();
-    let scene = Arc::new(data.scene.clone());
+    let scene = &data.scene;
     let observations = Arc::new(Observations::new(data));
     let frames = config.frames.unwrap_or(scene.frames).clamp(1, scene.frames);
-    let inner_evaluations = Arc::new(AtomicU64::new(0));
+    let mut inner_evaluations = 0;
 
     let (pose, pose_estimate) = match scene.initial {
         InitialPose::Known(pose) => (pose, None),
         InitialPose::Estimate => {
-            let estimate = estimate_pose(&scene, &observations, &PoseSearchConfig::default());
+            let estimate = estimate_pose(scene, &observations, &PoseSearchConfig::default());
             // Frame 0 cannot tell symmetric poses apart; the first frames of motion can.
-            let trial_frames = frames.min(POSE_TRIAL_FRAMES);
-            let best = symmetric_poses(&scene, &estimate.pose)
-                .into_iter()
-                .map(|p| {
-                    let f = fit_frames(
-                        &scene,
-                        &observations,
-                        &scene.fabric,
-                        &p,
-                        trial_frames,
-                        &config.inner,
-                        None,
-                        &cancel,
-                    );
-                    inner_evaluations.fetch_add(f.evaluations, Ordering::Relaxed);
-                    (p, f.total_error)
+            let candidates = symmetric_poses(scene, &estimate.pose);
+            let trials = candidates.iter().map(|p| {
+                runner.run(Trial {
+                    fabric: scene.fabric,
+                    pose: *p,
+                    frames: frames.min(POSE_TRIAL_FRAMES),
+                    abandon_above: None,
                 })
-                .min_by(|a, b| a.1.total_cmp(&b.1))
+            });
+            let outcomes = futures::future::join_all(trials).await;
+            inner_evaluations += outcomes.iter().map(|o| o.evaluations).sum::<u64>();
+            let best = candidates
+                .into_iter()
+                .zip(&outcomes)
+                .min_by(|a, b| a.1.total_error.total_cmp(&b.1.total_error))
                 .map_or(estimate.pose, |(p, _)| p);
             (best, Some(estimate))
         }
@@ -106,35 +133,35 @@ pub fn fit(
             v.with_start(scene.fabric.get(f.param).clamp(f.min, f.max))
         })
         .collect();
-    let fabric_at = {
-        let (base, free) = (scene.fabric, free.clone());
-        move |x: &[f64]| {
-            let mut fabric = base;
-            for (f, v) in free.iter().zip(x) {
-                fabric.set(f.param, *v);
-            }
-            fabric
+    let fabric_at = |x: &[f64]| {
+        let mut fabric = scene.fabric;
+        for (f, v) in free.iter().zip(x) {
+            fabric.set(f.param, *v);
         }
+        fabric
     };
 
     if variables.is_empty() {
-        let best = fit_frames(
-            &scene,
-            &observations,
-            &scene.fabric,
-            &pose,
-            frames,
-            &config.inner,
-            None,
-            &cancel,
-        );
+        let outcome = runner
+            .run(Trial {
+                fabric: scene.fabric,
+                pose,
+                frames,
+                abandon_above: None,
+            })
+            .await;
+        if let Some(reason) = outcome.failure.clone() {
+            return Err(FitError::NoCompleteFit { reason });
+        }
+        inner_evaluations += outcome.evaluations;
+        let best = complete(scene, &observations, &scene.fabric, &pose, outcome)?;
         return Ok(FitOutcome {
             fabric: scene.fabric,
             pose,
             pose_estimate,
             outer_evaluations: 1,
             abandoned: 0,
-            inner_evaluations: inner_evaluations.load(Ordering::Relaxed) + best.evaluations,
+            inner_evaluations,
             history: Vec::new(),
             wall: started.elapsed(),
             cancelled: cancel.load(Ordering::Relaxed),
@@ -145,54 +172,16 @@ pub fn fit(
     // The incumbent's error, as the outer search last reported it: a wave's evaluations all
     // see the same bound, so abandonment does not depend on timing.
     let incumbent = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
-    let best_fit: Arc<Mutex<Option<(Fabric, InnerFit)>>> = Arc::new(Mutex::new(None));
-    let abandoned = Arc::new(AtomicU64::new(0));
-    let objective = {
-        let (scene, observations, inner) = (
-            Arc::clone(&scene),
-            Arc::clone(&observations),
-            config.inner.clone(),
-        );
-        let (incumbent, best_fit, abandoned) = (
-            Arc::clone(&incumbent),
-            Arc::clone(&best_fit),
-            Arc::clone(&abandoned),
-        );
-        let (cancel, inner_evaluations) = (Arc::clone(&cancel), Arc::clone(&inner_evaluations));
-        let early_abandon = config.early_abandon;
-        move |x: &[f64]| {
-            if cancel.load(Ordering::Relaxed) {
-                return EvalOutcome::failed("cancelled");
-            }
-            let fabric = fabric_at(x);
-            let bound = early_abandon.then(|| f64::from_bits(incumbent.load(Ordering::Relaxed)));
-            let fit = fit_frames(
-                &scene,
-                &observations,
-                &fabric,
-                &pose,
-                frames,
-                &inner,
-                bound,
-                &cancel,
-            );
-            inner_evaluations.fetch_add(fit.evaluations, Ordering::Relaxed);
-            if let Some(reason) = &fit.failure {
-                return EvalOutcome::failed(reason.clone());
-            }
-            if fit.abandoned_at.is_some() {
-                abandoned.fetch_add(1, Ordering::Relaxed);
-                return EvalOutcome::Value(fit.total_error);
-            }
-            let total = fit.total_error;
-            let mut best = best_fit.lock().unwrap_or_else(|p| p.into_inner());
-            if best.as_ref().is_none_or(|(_, b)| total < b.total_error) {
-                *best = Some((fabric, fit));
-            }
-            EvalOutcome::Value(total)
-        }
+    let objective = OuterObjective {
+        runner,
+        fabric_at: &fabric_at,
+        pose,
+        frames,
+        early_abandon: config.early_abandon,
+        incumbent: Arc::clone(&incumbent),
+        cancel: Arc::clone(&cancel),
+        tally: Mutex::new(Tally::default()),
     };
-    let evaluator = LocalEvaluator::new(config.threads.max(1), objective)?;
     let mut progress = progress;
     let mut search = Apps::new(Problem::new(variables)?, config.outer.clone())?.with_progress({
         let incumbent = Arc::clone(&incumbent);
@@ -203,9 +192,9 @@ pub fn fit(
             progress(p);
         }
     });
-    let result = futures::executor::block_on(search.run(&evaluator));
-    let taken = best_fit.lock().unwrap_or_else(|p| p.into_inner()).take();
-    let Some((fabric, best)) = taken else {
+    let result = search.run(&objective).await;
+    let tally = objective.tally.into_inner().unwrap_or_else(|p| p.into_inner());
+    let Some((fabric, outcome)) = tally.best else {
         let reason = match result {
             Err(e) => e.to_string(),
             Ok(r) => r
@@ -215,6 +204,7 @@ pub fn fit(
         };
         return Err(FitError::NoCompleteFit { reason });
     };
+    let best = complete(scene, &observations, &fabric, &pose, outcome)?;
     let (outer_evaluations, history) = match &result {
         Ok(r) => (r.evaluations, r.history.clone()),
         Err(_) => (0, Vec::new()),
@@ -225,10 +215,96 @@ pub fn fit(
         pose_estimate,
         best,
         outer_evaluations,
-        abandoned: abandoned.load(Ordering::Relaxed),
-        inner_evaluations: inner_evaluations.load(Ordering::Relaxed),
+        abandoned: tally.abandoned,
+        inner_evaluations: inner_evaluations + tally.inner_evaluations,
         history,
         wall: started.elapsed(),
         cancelled: cancel.load(Ordering::Relaxed),
     })
+}
+
+/// The best trial's inner fit with its cloth positions, replayed from its driven motion.
+fn complete(
+    scene: &Scene,
+    observations: &Arc<Observations>,
+    fabric: &Fabric,
+    pose: &Pose,
+    outcome: TrialOutcome,
+) -> Result<InnerFit, FitError> {
+    let positions = replay(scene, observations, fabric, pose, &outcome.driven)
+        .map_err(|reason| FitError::NoCompleteFit { reason })?;
+    Ok(InnerFit {
+        total_error: outcome.total_error,
+        frame_errors: outcome.frame_errors,
+        driven: outcome.driven,
+        positions,
+        evaluations: outcome.evaluations,
+        abandoned_at: outcome.abandoned_at,
+        failure: outcome.failure,
+    })
+}
+
+/// What the outer evaluations have found, beside the search's own record.
+#[derive(Default)]
+struct Tally {
+    best: Option<(Fabric, TrialOutcome)>,
+    abandoned: u64,
+    inner_evaluations: u64,
+}
+
+/// The outer objective: a fabric's error is its trial's total error.
+struct OuterObjective<'a, R, F> {
+    runner: &'a R,
+    fabric_at: &'a F,
+    pose: Pose,
+    frames: u32,
+    early_abandon: bool,
+    incumbent: Arc<AtomicU64>,
+    cancel: Arc<AtomicBool>,
+    tally: Mutex<Tally>,
+}
+
+impl<R, F> Evaluator for OuterObjective<'_, R, F>
+where
+    R: TrialRunner,
+    F: Fn(&[f64]) -> Fabric + Sync,
+{
+    fn evaluate(&self, x: &[f64]) -> impl Future<Output = EvalOutcome> + Send {
+        // Read now, when the search asks, not when the trial starts: the bound must not
+        // depend on how soon a worker is free.
+        let bound = self
+            .early_abandon
+            .then(|| f64::from_bits(self.incumbent.load(Ordering::Relaxed)));
+        let fabric = (self.fabric_at)(x);
+        let trial = Trial {
+            fabric,
+            pose: self.pose,
+            frames: self.frames,
+            abandon_above: bound,
+        };
+        async move {
+            if self.cancel.load(Ordering::Relaxed) {
+                return EvalOutcome::failed("cancelled");
+            }
+            let outcome = self.runner.run(trial).await;
+            let mut tally = self.tally.lock().unwrap_or_else(|p| p.into_inner());
+            tally.inner_evaluations += outcome.evaluations;
+            if let Some(reason) = &outcome.failure {
+                return EvalOutcome::failed(reason.clone());
+            }
+            let total = outcome.total_error;
+            if outcome.abandoned_at.is_some() {
+                tally.abandoned += 1;
+                return EvalOutcome::Value(total);
+            }
+            if tally
+                .best
+                .as_ref()
+                .is_none_or(|(_, b)| total < b.total_error)
+            {
+                tally.best = Some((fabric, outcome));
+            }
+            EvalOutcome::Value(total)
+        }
+    }
 }

@@ -1,0 +1,152 @@
+//! `clothfit demo`: the whole system on one machine. Synthesises the lift-corner scene, starts
+//! a coordinator and worker processes on loopback, submits the scene as a job, follows it,
+//! writes the result directory, reports the accuracy against the truth and stops everything.
+
+use std::fs::File;
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clothfit_proto as pb;
+
+use crate::args::{ConnectArgs, DemoArgs, Preset, SynthArgs};
+use crate::commands::service::{connect, job_request, runtime, watch_job, write_result};
+
+/// How long a started process may take to say where it listens.
+const START_TIMEOUT: Duration = Duration::from_secs(30);
+
+pub fn run(args: &DemoArgs) -> Result<()> {
+    let scene = args.out.join("scene");
+    crate::commands::synth::run(&SynthArgs {
+        preset: Preset::LiftCorner,
+        out: scene.clone(),
+        resolution: args.resolution,
+        frames: args.frames,
+        seed: 1,
+        size: (640, 480),
+    })?;
+    // A store left by an earlier demo would resume its jobs: start clean.
+    let store = args.out.join("coordinator");
+    if store.exists() {
+        std::fs::remove_dir_all(&store)
+            .with_context(|| format!("removing the old store {}", store.display()))?;
+    }
+    let logs = args.out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
+
+    let mut processes = Processes::default();
+    let addr = processes.start(
+        "coordinator",
+        &["coordinator", "--listen", "127.0.0.1:0", "--data", &path_arg(&store)?],
+        &logs,
+    )?;
+    let url = format!("http://{addr}");
+    for k in 0..args.workers {
+        processes.start(
+            &format!("worker-{k}"),
+            &["worker", "--listen", "127.0.0.1:0", "--coordinator", &url, "--threads", "1"],
+            &logs,
+        )?;
+    }
+    println!(
+        "coordinator at {url}, {} worker processes (logs in {})",
+        args.workers,
+        logs.display()
+    );
+
+    let request = job_request(
+        &scene,
+        "demo: lift-corner",
+        true,
+        pb::JobOptions {
+            max_evaluations: Some(args.max_evaluations),
+            ..Default::default()
+        },
+    )?;
+    let connect_args = ConnectArgs {
+        coordinator: url.clone(),
+    };
+    let result = runtime()?.block_on(async {
+        let mut client = connect(&connect_args).await?;
+        let id = client
+            .submit_job(request)
+            .await
+            .map_err(|s| anyhow::anyhow!("submitting: {}", s.message()))?
+            .into_inner()
+            .job_id;
+        println!("job {id} submitted");
+        let job = watch_job(&connect_args, &id).await?;
+        if job.state != pb::JobState::Succeeded as i32 {
+            bail!("the job ended {}: {}", clothfit_coordinator::service::state_name(job.state), job.message);
+        }
+        client
+            .get_result(pb::GetResultRequest { job_id: id })
+            .await
+            .map(tonic::Response::into_inner)
+            .map_err(|s| anyhow::anyhow!("fetching the result: {}", s.message()))
+    })?;
+    let out = args.out.join("result");
+    write_result(&out, Some(&scene), &result)?;
+    println!("result written to {}", out.display());
+    Ok(())
+}
+
+fn path_arg(path: &Path) -> Result<String> {
+    path.to_str()
+        .map(str::to_string)
+        .with_context(|| format!("{} is not valid UTF-8", path.display()))
+}
+
+/// The processes the demo started; all are stopped when it ends, however it ends.
+#[derive(Default)]
+struct Processes {
+    children: Vec<(String, Child)>,
+}
+
+impl Processes {
+    /// Starts this executable with `args`, logging to `logs/<name>.log`, and waits for its
+    /// "listening on ADDR" line; returns ADDR.
+    fn start(&mut self, name: &str, args: &[&str], logs: &Path) -> Result<String> {
+        let exe = std::env::current_exe().context("finding the clothfit executable")?;
+        let log: PathBuf = logs.join(format!("{name}.log"));
+        let stderr = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        let mut child = Command::new(&exe)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(stderr)
+            .spawn()
+            .with_context(|| format!("starting the {name}"))?;
+        let stdout = child.stdout.take().context("reading the process's output")?;
+        self.children.push((name.to_string(), child));
+        let (tx, rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { return };
+                if let Some(addr) = line.strip_prefix("listening on ") {
+                    let _ = tx.send(addr.trim().to_string());
+                }
+            }
+        });
+        rx.recv_timeout(START_TIMEOUT).with_context(|| {
+            format!(
+                "the {name} did not start within {START_TIMEOUT:?}; see {}",
+                log.display()
+            )
+        })
+    }
+}
+
+impl Drop for Processes {
+    fn drop(&mut self) {
+        for (name, child) in &mut self.children {
+            if let Err(e) = child.kill() {
+                tracing::debug!("stopping the {name}: {e}");
+            }
+            let _ = child.wait();
+        }
+    }
+}

@@ -1,0 +1,278 @@
+//! The service commands: `coordinator` runs one; `submit`, `watch`, `result`, `jobs` and
+//! `cancel` talk to one.
+
+use std::path::Path;
+use std::time::Duration;
+
+use anyhow::{bail, Context, Result};
+use clothfit_cloth::scene::InitialPose;
+use clothfit_coordinator::service::{
+    decode_scene, fit_outcome, is_finished, state_name, CoordinatorOptions, CoordinatorService,
+    DispatchConfig,
+};
+use clothfit_proto::coordinator_client::CoordinatorClient;
+use clothfit_proto::{self as pb, bundle_from_dir};
+use indicatif::{ProgressBar, ProgressStyle};
+use tonic::transport::Channel;
+use tracing::warn;
+
+use crate::args::{ConnectArgs, CoordinatorArgs, JobArgs, ResultArgs, SubmitArgs};
+
+/// Largest message the client accepts (a result carries every frame's mesh).
+const MAX_MESSAGE: usize = 1 << 30;
+
+/// A current-thread runtime for one client command.
+pub fn runtime() -> Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("starting the runtime")
+}
+
+pub async fn connect(args: &ConnectArgs) -> Result<CoordinatorClient<Channel>> {
+    let endpoint = tonic::transport::Endpoint::from_shared(args.coordinator.clone())
+        .with_context(|| format!("--coordinator {:?} is not a URL", args.coordinator))?
+        .connect_timeout(Duration::from_secs(5));
+    let channel = endpoint
+        .connect()
+        .await
+        .with_context(|| format!("cannot reach the coordinator at {}", args.coordinator))?;
+    Ok(CoordinatorClient::new(channel)
+        .max_decoding_message_size(MAX_MESSAGE)
+        .max_encoding_message_size(MAX_MESSAGE))
+}
+
+fn status(e: tonic::Status) -> anyhow::Error {
+    anyhow::anyhow!("{:?}: {}", e.code(), e.message())
+}
+
+pub fn run_coordinator(args: &CoordinatorArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.eval_deadline_s.is_finite() && args.eval_deadline_s > 0.0,
+        "--eval-deadline-s must be a positive number of seconds"
+    );
+    let options = CoordinatorOptions {
+        data: Some(args.data.clone()),
+        dispatch: DispatchConfig {
+            heartbeat_interval: Duration::from_millis(args.heartbeat_ms.max(10)),
+            worker_timeout: Duration::from_millis(args.worker_timeout_ms.max(20)),
+            eval_deadline: Duration::from_secs_f64(args.eval_deadline_s),
+            max_message_bytes: args.max_message_mib << 20,
+        },
+    };
+    runtime()?.block_on(async {
+        let listener = tokio::net::TcpListener::bind(args.listen)
+            .await
+            .with_context(|| format!("--listen {}: cannot bind", args.listen))?;
+        let addr = listener.local_addr()?;
+        let service = CoordinatorService::start(&options).context("starting the coordinator")?;
+        // Launchers read the chosen port from this line.
+        println!("listening on {addr}");
+        service
+            .serve(listener, clothfit_worker::cli::shutdown_signal())
+            .await
+            .context("serving")
+    })
+}
+
+/// Reads a scene directory into a job request.
+pub fn job_request(
+    scene: &Path,
+    name: &str,
+    estimate_pose: bool,
+    options: pb::JobOptions,
+) -> Result<pb::SubmitJobRequest> {
+    let (data, mut bundle) = bundle_from_dir(scene)?;
+    if estimate_pose {
+        let mut scene = data.scene;
+        scene.initial = InitialPose::Estimate;
+        bundle.scene_toml = scene.to_toml_string();
+    }
+    Ok(pb::SubmitJobRequest {
+        scene: Some(bundle),
+        options: Some(options),
+        name: name.to_string(),
+    })
+}
+
+pub fn submit(args: &SubmitArgs) -> Result<()> {
+    let request = job_request(
+        &args.scene,
+        &args.name,
+        args.estimate_pose,
+        pb::JobOptions {
+            frames: args.frames,
+            max_evaluations: args.max_evaluations,
+            early_abandon: args.no_early_abandon.then_some(false),
+            warm_start: None,
+        },
+    )?;
+    runtime()?.block_on(async {
+        let mut client = connect(&args.connect).await?;
+        let id = client
+            .submit_job(request)
+            .await
+            .map_err(status)?
+            .into_inner()
+            .job_id;
+        println!("{id}");
+        if args.watch {
+            watch_job(&args.connect, &id).await?;
+        }
+        Ok(())
+    })
+}
+
+pub fn watch(args: &JobArgs) -> Result<()> {
+    runtime()?.block_on(async {
+        let job = watch_job(&args.connect, &args.job).await?;
+        print_job(&job);
+        Ok(())
+    })
+}
+
+/// Follows a job with a progress bar until it finishes, reconnecting while the coordinator
+/// restarts; returns its final state.
+pub async fn watch_job(connect_args: &ConnectArgs, id: &str) -> Result<pb::Job> {
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} fabric candidates, best {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.enable_steady_tick(Duration::from_millis(500));
+    let mut outage = Duration::ZERO;
+    loop {
+        match follow(connect_args, id, &bar).await {
+            Ok(Some(job)) => {
+                bar.finish_and_clear();
+                return Ok(job);
+            }
+            Ok(None) => {}
+            Err(e) if e.downcast_ref::<tonic::Status>().is_some_and(|s| s.code() == tonic::Code::NotFound) => {
+                bar.finish_and_clear();
+                return Err(e);
+            }
+            Err(e) => {
+                if outage >= Duration::from_secs(300) {
+                    bar.finish_and_clear();
+                    return Err(e.context("the coordinator has been unreachable for 5 minutes"));
+                }
+                bar.set_message(format!("(reconnecting: {e:#})"));
+            }
+        }
+        tokio::time::sleep(Duration::from_secs(1)).await;
+        outage += Duration::from_secs(1);
+    }
+}
+
+/// One connection's worth of watching: `Some(job)` once it finished, `None` if the stream
+/// ended early.
+async fn follow(connect_args: &ConnectArgs, id: &str, bar: &ProgressBar) -> Result<Option<pb::Job>> {
+    let mut client = connect(connect_args).await?;
+    let mut stream = client
+        .watch_job(pb::WatchJobRequest {
+            job_id: id.to_string(),
+        })
+        .await?
+        .into_inner();
+    while let Some(event) = stream.message().await? {
+        let Some(job) = event.job else { continue };
+        bar.set_length(job.max_evaluations.max(1));
+        bar.set_position(job.evaluations);
+        if let Some(best) = job.best_error {
+            bar.set_message(format!("{best:.4} ({})", state_name(job.state)));
+        } else {
+            bar.set_message(format!("- ({})", state_name(job.state)));
+        }
+        if is_finished(job.state) {
+            return Ok(Some(job));
+        }
+    }
+    Ok(None)
+}
+
+fn print_job(job: &pb::Job) {
+    let best = job.best_error.map_or("-".into(), |b| format!("{b:.4}"));
+    let message = if job.message.is_empty() {
+        String::new()
+    } else {
+        format!("  {}", job.message)
+    };
+    println!(
+        "{}  {:<9}  {:>3}/{:<3} evaluations  best {best}  {:.0} s  {}{message}",
+        job.id,
+        state_name(job.state),
+        job.evaluations,
+        job.max_evaluations,
+        job.elapsed_s,
+        job.name,
+    );
+}
+
+pub fn jobs(args: &ConnectArgs) -> Result<()> {
+    runtime()?.block_on(async {
+        let jobs = connect(args)
+            .await?
+            .list_jobs(pb::ListJobsRequest {})
+            .await
+            .map_err(status)?
+            .into_inner()
+            .jobs;
+        if jobs.is_empty() {
+            println!("no jobs");
+        }
+        for job in &jobs {
+            print_job(job);
+        }
+        Ok(())
+    })
+}
+
+pub fn cancel(args: &JobArgs) -> Result<()> {
+    runtime()?.block_on(async {
+        let job = connect(&args.connect)
+            .await?
+            .cancel_job(pb::CancelJobRequest {
+                job_id: args.job.clone(),
+            })
+            .await
+            .map_err(status)?
+            .into_inner();
+        println!("cancelling {}", job.id);
+        Ok(())
+    })
+}
+
+pub fn result(args: &ResultArgs) -> Result<()> {
+    let result = runtime()?.block_on(async {
+        connect(&args.connect)
+            .await?
+            .get_result(pb::GetResultRequest {
+                job_id: args.job.clone(),
+            })
+            .await
+            .map(tonic::Response::into_inner)
+            .map_err(status)
+    })?;
+    write_result(&args.out, args.scene.as_deref(), &result)
+}
+
+/// Writes a job's result as `clothfit fit` writes its own.
+pub fn write_result(out: &Path, scene_dir: Option<&Path>, result: &pb::JobResult) -> Result<()> {
+    let Some(bundle) = &result.scene else {
+        bail!("the coordinator sent a result without its scene");
+    };
+    let data = decode_scene(bundle).map_err(status)?;
+    let fit = result
+        .fit
+        .as_ref()
+        .context("the coordinator sent a result without its fit")?;
+    let outcome = fit_outcome(fit).context("the coordinator sent an unusable result")?;
+    if outcome.cancelled {
+        warn!("the job was cancelled: this is the best result found until then");
+    }
+    crate::commands::fit::report(out, scene_dir, &data, &outcome, 0)
+}

@@ -1,0 +1,155 @@
+//! One outer evaluation as a unit of work that can run anywhere: here on a thread pool, or on
+//! a remote worker.
+
+use std::future::Future;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+
+use clothfit_cloth::math::Vec3;
+use clothfit_cloth::model::{Fabric, Pose};
+use clothfit_cloth::pipeline::Observations;
+use clothfit_cloth::scene::Scene;
+
+use crate::apps::{AppsError, EvalOutcome, WorkerPool};
+
+use super::inner_fit::{fit_frames, InnerFit};
+use super::InnerConfig;
+
+/// The inner fit of `fabric` from `pose` over the first `frames` frames.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trial {
+    pub fabric: Fabric,
+    pub pose: Pose,
+    pub frames: u32,
+    /// Stop once the partial error exceeds this (the incumbent's error).
+    pub abandon_above: Option<f64>,
+}
+
+/// What a trial found: its inner fit without the cloth positions, which replaying the driven
+/// motion gives back ([`super::replay`]), so results stay small on the wire.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrialOutcome {
+    /// Σ frame errors; a lower bound when abandoned, infinite when failed.
+    pub total_error: f64,
+    pub frame_errors: Vec<f64>,
+    /// Driven positions per fitted frame, `driven[frame][point]`.
+    pub driven: Vec<Vec<Vec3>>,
+    /// One-frame simulations run.
+    pub evaluations: u64,
+    pub abandoned_at: Option<u32>,
+    pub failure: Option<String>,
+}
+
+impl TrialOutcome {
+    /// A trial that could not run at all.
+    pub fn failed(reason: impl Into<String>) -> Self {
+        TrialOutcome {
+            total_error: f64::INFINITY,
+            frame_errors: Vec::new(),
+            driven: Vec::new(),
+            evaluations: 0,
+            abandoned_at: None,
+            failure: Some(reason.into()),
+        }
+    }
+}
+
+impl From<InnerFit> for TrialOutcome {
+    fn from(fit: InnerFit) -> Self {
+        TrialOutcome {
+            total_error: fit.total_error,
+            frame_errors: fit.frame_errors,
+            driven: fit.driven,
+            evaluations: fit.evaluations,
+            abandoned_at: fit.abandoned_at,
+            failure: fit.failure,
+        }
+    }
+}
+
+/// Runs trials of one scene with one inner configuration. Dropping the future abandons the
+/// trial.
+pub trait TrialRunner: Send + Sync {
+    fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send;
+}
+
+impl<R: TrialRunner> TrialRunner for Arc<R> {
+    fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
+        (**self).run(trial)
+    }
+}
+
+/// Runs trials on a pool of local threads.
+#[derive(Clone)]
+pub struct LocalTrials {
+    pool: WorkerPool,
+    scene: Arc<Scene>,
+    observations: Arc<Observations>,
+    inner: InnerConfig,
+    cancel: Arc<AtomicBool>,
+}
+
+impl LocalTrials {
+    /// Trials of `scene` on `threads` threads; setting `cancel` stops running ones at their
+    /// next frame.
+    pub fn new(
+        threads: usize,
+        scene: Arc<Scene>,
+        observations: Arc<Observations>,
+        inner: InnerConfig,
+        cancel: Arc<AtomicBool>,
+    ) -> Result<Self, AppsError> {
+        Ok(LocalTrials {
+            pool: WorkerPool::new(threads)?,
+            scene,
+            observations,
+            inner,
+            cancel,
+        })
+    }
+
+    /// The threads trials run on.
+    pub fn threads(&self) -> usize {
+        self.pool.threads()
+    }
+
+    /// Runs a trial on the calling thread.
+    pub fn run_here(&self, trial: &Trial) -> TrialOutcome {
+        fit_frames(
+            &self.scene,
+            &self.observations,
+            &trial.fabric,
+            &trial.pose,
+            trial.frames,
+            &self.inner,
+            trial.abandon_above,
+            &self.cancel,
+        )
+        .into()
+    }
+}
+
+impl TrialRunner for LocalTrials {
+    fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
+        // The pool runs closures that return evaluation outcomes; the trial's outcome travels
+        // beside it, and a panic arrives as a failed evaluation.
+        let slot = Arc::new(Mutex::new(None));
+        let job = {
+            let (this, slot) = (self.clone(), Arc::clone(&slot));
+            self.pool.submit(Box::new(move || {
+                let outcome = this.run_here(&trial);
+                *slot.lock().unwrap_or_else(|p| p.into_inner()) = Some(outcome);
+                EvalOutcome::Value(0.0)
+            }))
+        };
+        async move {
+            let done = job.await;
+            let outcome = slot.lock().unwrap_or_else(|p| p.into_inner()).take();
+            match (done, outcome) {
+                (EvalOutcome::Value(_), Some(outcome)) => outcome,
+                (EvalOutcome::Failed { reason }, _) => TrialOutcome::failed(reason),
+                (EvalOutcome::Value(_), None) => TrialOutcome::failed("the trial did not run"),
+            }
+        }
+    }
+}

@@ -1,0 +1,437 @@
+//! The pool of registered workers: queues every job's candidates, hands them to workers with
+//! free threads (round-robin between jobs, so concurrent jobs share the workers fairly), and
+//! moves a candidate to another worker when its worker fails, misses its deadline or stops
+//! sending heartbeats. No candidate is lost: it stays queued or running until a worker answers
+//! it or its job gives it up.
+
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use tokio::sync::oneshot;
+use tokio::task::AbortHandle;
+use tonic::transport::{Channel, Endpoint};
+use tonic::Code;
+use tracing::{debug, info, warn};
+
+use clothfit_proto::worker_client::WorkerClient;
+use clothfit_proto::{self as pb};
+
+/// Timing of the pool.
+#[derive(Clone, Debug)]
+pub struct DispatchConfig {
+    /// How often workers are asked to heartbeat.
+    pub heartbeat_interval: Duration,
+    /// A worker silent this long is dropped and its candidates re-dispatched.
+    pub worker_timeout: Duration,
+    /// Longest a worker may take for one candidate before it moves elsewhere.
+    pub eval_deadline: Duration,
+    /// Largest message sent to or accepted from a worker.
+    pub max_message_bytes: usize,
+}
+
+impl Default for DispatchConfig {
+    fn default() -> Self {
+        DispatchConfig {
+            heartbeat_interval: Duration::from_millis(1000),
+            worker_timeout: Duration::from_secs(5),
+            eval_deadline: Duration::from_secs(900),
+            max_message_bytes: 256 << 20,
+        }
+    }
+}
+
+/// Where the pool finds a scene to send to a worker that has not loaded it.
+pub type SceneLookup = Arc<dyn Fn(&str) -> Option<Arc<pb::SceneBundle>> + Send + Sync>;
+
+/// One candidate waiting for, or running on, a worker.
+struct Ticket {
+    id: u64,
+    job: String,
+    request: Arc<pb::EvaluateRequest>,
+    reply: oneshot::Sender<pb::CandidateResult>,
+    attempts: u32,
+}
+
+struct WorkerEntry {
+    name: String,
+    url: String,
+    client: WorkerClient<Channel>,
+    threads: usize,
+    running: HashMap<u64, (Ticket, AbortHandle)>,
+    loaded: HashSet<String>,
+    last_seen: Instant,
+}
+
+#[derive(Default)]
+struct State {
+    workers: BTreeMap<String, WorkerEntry>,
+    queues: BTreeMap<String, VecDeque<Ticket>>,
+    /// The job served last, for round-robin.
+    last_job: Option<String>,
+    next_ticket: u64,
+}
+
+/// A snapshot of one worker, for listings and tests.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct WorkerInfo {
+    pub id: String,
+    pub name: String,
+    pub url: String,
+    pub threads: usize,
+    pub running: usize,
+}
+
+/// The worker pool. Cheap to clone; clones share the pool.
+#[derive(Clone)]
+pub struct Dispatcher {
+    state: Arc<Mutex<State>>,
+    config: DispatchConfig,
+    scenes: SceneLookup,
+}
+
+/// A candidate submitted to the pool; dropping it withdraws the candidate.
+pub struct Submission {
+    receiver: oneshot::Receiver<pb::CandidateResult>,
+    withdraw: Option<(Dispatcher, u64)>,
+}
+
+impl Submission {
+    /// The worker's result; `None` only when the pool shut down.
+    pub async fn result(mut self) -> Option<pb::CandidateResult> {
+        let result = (&mut self.receiver).await.ok();
+        self.withdraw = None;
+        result
+    }
+}
+
+impl Drop for Submission {
+    fn drop(&mut self) {
+        if let Some((pool, ticket)) = self.withdraw.take() {
+            pool.withdraw(ticket);
+        }
+    }
+}
+
+impl Dispatcher {
+    /// A pool with no workers yet; starts its reaper on the current tokio runtime.
+    pub fn new(config: DispatchConfig, scenes: SceneLookup) -> Dispatcher {
+        let pool = Dispatcher {
+            state: Arc::new(Mutex::new(State::default())),
+            config,
+            scenes,
+        };
+        let reaper = pool.clone();
+        let period = (pool.config.heartbeat_interval / 2).max(Duration::from_millis(50));
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(period);
+            loop {
+                tick.tick().await;
+                if Arc::strong_count(&reaper.state) == 1 {
+                    return; // Every other handle is gone.
+                }
+                reaper.drop_silent_workers();
+            }
+        });
+        pool
+    }
+
+    pub fn config(&self) -> &DispatchConfig {
+        &self.config
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Adds a worker reachable at `url`; returns its id.
+    pub fn register(&self, url: &str, name: &str, threads: usize) -> Result<String, String> {
+        let endpoint = Endpoint::from_shared(url.to_string())
+            .map_err(|e| format!("url {url:?} is not a usable address: {e}"))?
+            .connect_timeout(Duration::from_secs(5))
+            .tcp_nodelay(true);
+        let client = WorkerClient::new(endpoint.connect_lazy())
+            .max_decoding_message_size(self.config.max_message_bytes)
+            .max_encoding_message_size(self.config.max_message_bytes);
+        let id = format!("w-{:016x}", rand::random::<u64>());
+        let mut state = self.lock();
+        // A worker that restarted at the same address replaces its old entry.
+        let stale: Vec<String> = state
+            .workers
+            .iter()
+            .filter(|(_, w)| w.url == url)
+            .map(|(id, _)| id.clone())
+            .collect();
+        for old in stale {
+            remove_worker(&mut state, &old, "it registered again");
+        }
+        info!(worker = %id, %url, %name, threads, "worker registered");
+        state.workers.insert(
+            id.clone(),
+            WorkerEntry {
+                name: name.to_string(),
+                url: url.to_string(),
+                client,
+                threads: threads.max(1),
+                running: HashMap::new(),
+                loaded: HashSet::new(),
+                last_seen: Instant::now(),
+            },
+        );
+        self.pump(&mut state);
+        Ok(id)
+    }
+
+    /// Records a heartbeat; false when the worker is not (any more) registered.
+    pub fn heartbeat(&self, worker: &str) -> bool {
+        match self.lock().workers.get_mut(worker) {
+            Some(w) => {
+                w.last_seen = Instant::now();
+                true
+            }
+            None => false,
+        }
+    }
+
+    pub fn workers(&self) -> Vec<WorkerInfo> {
+        self.lock()
+            .workers
+            .iter()
+            .map(|(id, w)| WorkerInfo {
+                id: id.clone(),
+                name: w.name.clone(),
+                url: w.url.clone(),
+                threads: w.threads,
+                running: w.running.len(),
+            })
+            .collect()
+    }
+
+    /// Queues one candidate of `job`.
+    pub fn submit(&self, job: &str, request: pb::EvaluateRequest) -> Submission {
+        let (reply, receiver) = oneshot::channel();
+        let mut state = self.lock();
+        state.next_ticket += 1;
+        let id = state.next_ticket;
+        state
+            .queues
+            .entry(job.to_string())
+            .or_default()
+            .push_back(Ticket {
+                id,
+                job: job.to_string(),
+                request: Arc::new(request),
+                reply,
+                attempts: 0,
+            });
+        self.pump(&mut state);
+        Submission {
+            receiver,
+            withdraw: Some((self.clone(), id)),
+        }
+    }
+
+    /// Forgets a candidate nobody waits for any more, stopping it where it runs.
+    fn withdraw(&self, ticket: u64) {
+        let mut state = self.lock();
+        for queue in state.queues.values_mut() {
+            queue.retain(|t| t.id != ticket);
+        }
+        for w in state.workers.values_mut() {
+            if let Some((_, abort)) = w.running.remove(&ticket) {
+                abort.abort();
+            }
+        }
+        state.queues.retain(|_, q| !q.is_empty());
+        self.pump(&mut state);
+    }
+
+    fn drop_silent_workers(&self) {
+        let mut state = self.lock();
+        let timeout = self.config.worker_timeout;
+        let silent: Vec<String> = state
+            .workers
+            .iter()
+            .filter(|(_, w)| w.last_seen.elapsed() > timeout)
+            .map(|(id, _)| id.clone())
+            .collect();
+        if silent.is_empty() {
+            return;
+        }
+        for id in silent {
+            remove_worker(&mut state, &id, "it missed its heartbeats");
+        }
+        self.pump(&mut state);
+    }
+
+    /// Starts queued candidates on workers with free threads.
+    fn pump(&self, state: &mut State) {
+        loop {
+            let Some(worker_id) = state
+                .workers
+                .iter()
+                .filter(|(_, w)| w.running.len() < w.threads)
+                .max_by_key(|(_, w)| w.threads - w.running.len())
+                .map(|(id, _)| id.clone())
+            else {
+                return;
+            };
+            let Some(ticket) = next_ticket(state) else {
+                return;
+            };
+            let Some(worker) = state.workers.get_mut(&worker_id) else {
+                return;
+            };
+            let scene_id = ticket.request.scene_id.clone();
+            let load = (!worker.loaded.contains(&scene_id))
+                .then(|| (self.scenes)(&scene_id))
+                .flatten();
+            let task = tokio::spawn(self.clone().run_ticket(
+                worker_id.clone(),
+                ticket.id,
+                worker.client.clone(),
+                Arc::clone(&ticket.request),
+                load,
+            ));
+            worker
+                .running
+                .insert(ticket.id, (ticket, task.abort_handle()));
+        }
+    }
+
+    async fn run_ticket(
+        self,
+        worker: String,
+        ticket: u64,
+        mut client: WorkerClient<Channel>,
+        request: Arc<pb::EvaluateRequest>,
+        load: Option<Arc<pb::SceneBundle>>,
+    ) {
+        let deadline = self.config.eval_deadline;
+        let outcome = async {
+            if let Some(scene) = load {
+                let mut call = tonic::Request::new(pb::LoadSceneRequest {
+                    scene: Some((*scene).clone()),
+                });
+                call.set_timeout(deadline);
+                let id = client.load_scene(call).await?.into_inner().scene_id;
+                if id != request.scene_id {
+                    return Err(tonic::Status::data_loss(format!(
+                        "the worker loaded scene {id}, expected {}",
+                        request.scene_id
+                    )));
+                }
+                let mut state = self.lock();
+                if let Some(w) = state.workers.get_mut(&worker) {
+                    w.loaded.insert(id);
+                }
+            }
+            let mut call = tonic::Request::new((*request).clone());
+            call.set_timeout(deadline);
+            client.evaluate(call).await.map(tonic::Response::into_inner)
+        };
+        let outcome = match tokio::time::timeout(deadline + Duration::from_secs(1), outcome).await {
+            Ok(r) => r,
+            Err(_) => Err(tonic::Status::deadline_exceeded("no answer within the deadline")),
+        };
+
+        let mut state = self.lock();
+        let Some(entry) = state.workers.get_mut(&worker) else {
+            return; // The worker was dropped and the candidate moved on.
+        };
+        let Some((ticket, _)) = entry.running.remove(&ticket) else {
+            return; // Withdrawn.
+        };
+        let expected = request.candidates.first().map_or(0, |c| c.id);
+        match outcome {
+            Ok(response) => match response.results.as_slice() {
+                [result] if result.id == expected => {
+                    let _ = ticket.reply.send(result.clone());
+                }
+                other => {
+                    let ids: Vec<u64> = other.iter().map(|r| r.id).collect();
+                    let reason = format!(
+                        "it answered candidates {ids:?} when sent candidate {expected}"
+                    );
+                    requeue(&mut state, ticket);
+                    remove_worker(&mut state, &worker, &reason);
+                }
+            },
+            Err(status) if status.code() == Code::FailedPrecondition => {
+                // The worker lost the scene (restarted or evicted it): load it again.
+                debug!(worker = %worker, "scene not loaded on the worker; reloading");
+                entry.loaded.remove(&request.scene_id);
+                requeue(&mut state, ticket);
+            }
+            Err(status) => {
+                let reason = format!("{}: {}", code_name(status.code()), status.message());
+                requeue(&mut state, ticket);
+                remove_worker(&mut state, &worker, &reason);
+            }
+        }
+        self.pump(&mut state);
+    }
+}
+
+fn code_name(code: Code) -> String {
+    format!("{code:?}")
+}
+
+/// The next candidate, round-robin over the jobs that have one queued.
+fn next_ticket(state: &mut State) -> Option<Ticket> {
+    loop {
+        let job = {
+            let after = state.last_job.clone();
+            let mut jobs = state.queues.keys();
+            let next = match &after {
+                Some(last) => state
+                    .queues
+                    .range::<String, _>((std::ops::Bound::Excluded(last.clone()), std::ops::Bound::Unbounded))
+                    .next()
+                    .map(|(k, _)| k.clone()),
+                None => None,
+            };
+            next.or_else(|| jobs.next().cloned())?
+        };
+        let queue = state.queues.get_mut(&job)?;
+        let ticket = queue.pop_front();
+        if queue.is_empty() {
+            state.queues.remove(&job);
+        }
+        state.last_job = Some(job);
+        match ticket {
+            Some(t) if !t.reply.is_closed() => return Some(t),
+            _ => continue, // Nobody waits for it any more.
+        }
+    }
+}
+
+/// Puts a candidate back at the front of its job's queue.
+fn requeue(state: &mut State, mut ticket: Ticket) {
+    ticket.attempts += 1;
+    if ticket.attempts.is_multiple_of(5) {
+        warn!(
+            job = %ticket.job,
+            attempts = ticket.attempts,
+            "a candidate has failed on {} workers so far",
+            ticket.attempts
+        );
+    }
+    state
+        .queues
+        .entry(ticket.job.clone())
+        .or_default()
+        .push_front(ticket);
+}
+
+/// Drops a worker, putting its running candidates back in their queues.
+fn remove_worker(state: &mut State, id: &str, reason: &str) {
+    let Some(worker) = state.workers.remove(id) else {
+        return;
+    };
+    warn!(worker = %id, url = %worker.url, moved = worker.running.len(), "dropping worker: {reason}");
+    for (_, (ticket, abort)) in worker.running {
+        abort.abort();
+        requeue(state, ticket);
+    }
+}

@@ -1,0 +1,14 @@
+//! The coordinator as a gRPC service: jobs in an embedded store, and a pool of remote workers
+//! that evaluate the fits' trials.
+
+mod dispatch;
+mod jobs;
+mod remote_trials;
+mod server;
+mod store;
+pub mod wire;
+
+pub use dispatch::{DispatchConfig, Dispatcher, WorkerInfo};
+pub use jobs::{decode_scene, fit_config, fit_outcome, fit_result, is_finished, state_name, Jobs};
+pub use server::{CoordinatorOptions, CoordinatorService, StartError};
+pub use store::{Store, StoreError};

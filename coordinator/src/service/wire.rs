@@ -1,0 +1,179 @@
+//! The fit's types on the wire: trials, their outcomes and the inner settings.
+
+use clothfit_cloth::math::Vec3;
+use clothfit_cloth::model::{Fabric, Pose};
+use clothfit_proto::{self as pb, finite, frames_of, required, ConversionError};
+
+use crate::fit::{InnerConfig, Trial, TrialOutcome};
+
+pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
+    pb::InnerSettings {
+        radius: c.radius,
+        initial_step: c.initial_step,
+        tolerance: c.tolerance,
+        max_evaluations: c.max_evaluations,
+        warm_start: c.warm_start,
+        smoothness: c.smoothness,
+        lookahead: c.lookahead,
+    }
+}
+
+pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionError> {
+    let positive = |v: f64, field: &str| {
+        finite(v, field).and_then(|v| {
+            if v > 0.0 {
+                Ok(v)
+            } else {
+                Err(ConversionError::new(field, format!("must be > 0, got {v}")))
+            }
+        })
+    };
+    let non_negative = |v: f64, field: &str| {
+        finite(v, field).and_then(|v| {
+            if v >= 0.0 {
+                Ok(v)
+            } else {
+                Err(ConversionError::new(field, format!("must be >= 0, got {v}")))
+            }
+        })
+    };
+    if s.max_evaluations == 0 {
+        return Err(ConversionError::new("max_evaluations", "must be >= 1"));
+    }
+    Ok(InnerConfig {
+        radius: positive(s.radius, "radius")?,
+        initial_step: positive(s.initial_step, "initial_step")?,
+        tolerance: positive(s.tolerance, "tolerance")?,
+        max_evaluations: s.max_evaluations,
+        warm_start: s.warm_start,
+        smoothness: non_negative(s.smoothness, "smoothness")?,
+        lookahead: non_negative(s.lookahead, "lookahead")?,
+    })
+}
+
+pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
+    pb::Candidate {
+        id,
+        fabric: Some(pb::Fabric::from(&t.fabric)),
+        pose: Some(pb::Pose::from(&t.pose)),
+        frames: t.frames,
+        abandon_above: t.abandon_above,
+    }
+}
+
+/// A candidate as a trial of a scene with `scene_frames` frames.
+pub fn trial(c: &pb::Candidate, scene_frames: u32) -> Result<Trial, ConversionError> {
+    let fabric = Fabric::try_from(required(&c.fabric, "fabric")?).map_err(|e| e.within("fabric"))?;
+    let pose = Pose::try_from(required(&c.pose, "pose")?).map_err(|e| e.within("pose"))?;
+    if c.frames == 0 || c.frames > scene_frames {
+        return Err(ConversionError::new(
+            "frames",
+            format!("must be in 1..={scene_frames}, got {}", c.frames),
+        ));
+    }
+    let abandon_above = match c.abandon_above {
+        Some(b) if b.is_nan() => return Err(ConversionError::new("abandon_above", "is NaN")),
+        other => other,
+    };
+    Ok(Trial {
+        fabric,
+        pose,
+        frames: c.frames,
+        abandon_above,
+    })
+}
+
+pub fn candidate_result(id: u64, o: &TrialOutcome) -> pb::CandidateResult {
+    let status = if o.failure.is_some() {
+        pb::CandidateStatus::Failed
+    } else if o.abandoned_at.is_some() {
+        pb::CandidateStatus::Abandoned
+    } else {
+        pb::CandidateStatus::Complete
+    };
+    pb::CandidateResult {
+        id,
+        status: status as i32,
+        total_error: o.total_error,
+        frame_errors: o.frame_errors.clone(),
+        driven: o.driven.iter().flatten().map(pb::Vec3::from).collect(),
+        simulations: o.evaluations,
+        abandoned_at: o.abandoned_at.unwrap_or(0),
+        failure: o.failure.clone().unwrap_or_default(),
+    }
+}
+
+/// A worker's result as a trial outcome, checked against the candidate it answers: a result
+/// that could not have come from it is an error, not an outcome.
+pub fn trial_outcome(
+    r: &pb::CandidateResult,
+    driven_points: usize,
+) -> Result<TrialOutcome, ConversionError> {
+    let status = pb::CandidateStatus::try_from(r.status)
+        .map_err(|_| ConversionError::new("status", format!("unknown value {}", r.status)))?;
+    if status == pb::CandidateStatus::Failed {
+        let reason = if r.failure.is_empty() {
+            "the worker gave no reason".to_string()
+        } else {
+            r.failure.clone()
+        };
+        return Ok(TrialOutcome {
+            evaluations: r.simulations,
+            ..TrialOutcome::failed(reason)
+        });
+    }
+    if status == pb::CandidateStatus::Unspecified {
+        return Err(ConversionError::new("status", "is unspecified"));
+    }
+    if r.total_error.is_nan() || r.frame_errors.iter().any(|e| e.is_nan()) {
+        return Err(ConversionError::new("total_error", "is NaN"));
+    }
+    let frames = r.frame_errors.len();
+    if frames == 0 || r.driven.len() != frames * driven_points {
+        return Err(ConversionError::new(
+            "driven",
+            format!(
+                "has {} points for {frames} frames of {driven_points} driven points",
+                r.driven.len()
+            ),
+        ));
+    }
+    let points = r
+        .driven
+        .iter()
+        .enumerate()
+        .map(|(k, v)| Vec3::try_from(v).map_err(|e| e.within(&format!("driven[{k}]"))))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(TrialOutcome {
+        total_error: r.total_error,
+        frame_errors: r.frame_errors.clone(),
+        driven: if driven_points == 0 {
+            vec![Vec::new(); frames]
+        } else {
+            frames_of(&points, driven_points)
+        },
+        evaluations: r.simulations,
+        abandoned_at: (status == pb::CandidateStatus::Abandoned).then_some(r.abandoned_at),
+        failure: None,
+    })
+}
+
+/// The fixed key of a trial in a job's checkpoint: every bit of what it depends on.
+pub fn trial_key(t: &Trial) -> String {
+    let f = &t.fabric;
+    let bits = [
+        f.density, f.stretch, f.shear, f.bend, f.damping, f.friction, f.drag,
+        t.pose.origin[0], t.pose.origin[1], t.pose.origin[2], t.pose.yaw_deg,
+    ];
+    let mut key: String = bits.iter().map(|v| format!("{:016x}", v.to_bits())).collect();
+    key.push_str(&format!(
+        "-{}-{}",
+        t.frames,
+        t.abandon_above.map_or("none".into(), |b| format!("{:016x}", b.to_bits()))
+    ));
+    key
+}
+
+pub fn vec3s(points: &[Vec3]) -> Vec<pb::Vec3> {
+    points.iter().map(pb::Vec3::from).collect()
+}

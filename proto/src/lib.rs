@@ -1,0 +1,19 @@
+//! `clothfit-proto`: the gRPC API of the clothfit coordinator and workers (`clothfit.v1`),
+//! generated from `proto/clothfit.proto`, and the conversions between its messages and the
+//! core's types.
+
+mod convert;
+mod scene_bundle;
+
+#[allow(clippy::all, clippy::pedantic, missing_docs)]
+mod generated {
+    tonic::include_proto!("clothfit.v1");
+}
+
+pub use convert::{finite, frames_of, required, ConversionError};
+pub use scene_bundle::{bundle_files, bundle_from_dir, scene_id};
+pub use generated::*;
+
+/// The encoded file-descriptor set of the API, for `tonic-reflection`.
+pub const FILE_DESCRIPTOR_SET: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/clothfit_descriptor.bin"));

@@ -1,0 +1,17 @@
+//! `clothfit-worker`: evaluates candidate fabrics of loaded scenes for a coordinator, on its
+//! own threads, and keeps itself registered with that coordinator.
+//!
+//! - [`WorkerService`]: the `Worker` gRPC service (scene cache, batched evaluations).
+//! - [`keep_registered`]: registration and heartbeats, retried with backoff while the
+//!   coordinator is away.
+//! - [`serve`]: both, with health and reflection, until a shutdown signal; in-flight
+//!   evaluations finish before it returns.
+
+pub mod cli;
+mod registration;
+mod scene_cache;
+mod service;
+
+pub use registration::keep_registered;
+pub use scene_cache::SceneCache;
+pub use service::{serve, WorkerOptions, WorkerService};

@@ -1,0 +1,206 @@
+//! The `Worker` gRPC service and the server around it.
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use clothfit_coordinator::fit::{fit_frames, TrialOutcome};
+use clothfit_coordinator::service::{decode_scene, wire};
+use clothfit_proto::worker_server::{Worker, WorkerServer};
+use clothfit_proto::{self as pb, scene_id};
+use tokio::net::TcpListener;
+use tokio::sync::Semaphore;
+use tokio_stream::wrappers::TcpListenerStream;
+use tonic::{Request, Response, Status};
+use tracing::{debug, info};
+
+use crate::scene_cache::{LoadedScene, SceneCache};
+
+/// How a worker runs.
+#[derive(Clone, Debug)]
+pub struct WorkerOptions {
+    /// Candidates evaluated at once.
+    pub threads: usize,
+    /// Bound on the estimated memory of cached scenes.
+    pub max_cache_bytes: usize,
+    /// Largest message accepted or sent.
+    pub max_message_bytes: usize,
+}
+
+impl Default for WorkerOptions {
+    fn default() -> Self {
+        WorkerOptions {
+            threads: 1,
+            max_cache_bytes: 1 << 30,
+            max_message_bytes: 256 << 20,
+        }
+    }
+}
+
+/// The worker's service state. Cheap to clone.
+#[derive(Clone)]
+pub struct WorkerService {
+    scenes: Arc<SceneCache>,
+    slots: Arc<Semaphore>,
+    options: WorkerOptions,
+}
+
+impl WorkerService {
+    pub fn new(options: WorkerOptions) -> WorkerService {
+        WorkerService {
+            scenes: Arc::new(SceneCache::new(options.max_cache_bytes)),
+            slots: Arc::new(Semaphore::new(options.threads.max(1))),
+            options,
+        }
+    }
+
+    pub fn scenes(&self) -> &SceneCache {
+        &self.scenes
+    }
+}
+
+/// Sets the flag when dropped: a call the client gave up on stops its simulations.
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+#[tonic::async_trait]
+impl Worker for WorkerService {
+    async fn load_scene(
+        &self,
+        request: Request<pb::LoadSceneRequest>,
+    ) -> Result<Response<pb::LoadSceneResponse>, Status> {
+        let bundle = request
+            .into_inner()
+            .scene
+            .ok_or_else(|| Status::invalid_argument("scene: is missing"))?;
+        let id = scene_id(&bundle);
+        if self.scenes.get(&id).is_none() {
+            let data = tokio::task::spawn_blocking(move || decode_scene(&bundle))
+                .await
+                .map_err(|e| Status::internal(e.to_string()))??;
+            self.scenes.insert(id.clone(), Arc::new(LoadedScene::new(data)));
+            info!(scene = %id, "scene loaded");
+        }
+        Ok(Response::new(pb::LoadSceneResponse { scene_id: id }))
+    }
+
+    async fn evaluate(
+        &self,
+        request: Request<pb::EvaluateRequest>,
+    ) -> Result<Response<pb::EvaluateResponse>, Status> {
+        let request = request.into_inner();
+        let scene = self.scenes.get(&request.scene_id).ok_or_else(|| {
+            Status::failed_precondition(format!(
+                "scene_id: scene {:?} is not loaded",
+                request.scene_id
+            ))
+        })?;
+        let settings = request
+            .inner
+            .as_ref()
+            .ok_or_else(|| Status::invalid_argument("inner: is missing"))?;
+        let inner = wire::inner_config(settings)
+            .map_err(|e| Status::invalid_argument(format!("inner.{e}")))?;
+        if request.candidates.is_empty() {
+            return Err(Status::invalid_argument("candidates: is empty"));
+        }
+        let frames = scene.data.scene.frames;
+        let trials = request
+            .candidates
+            .iter()
+            .enumerate()
+            .map(|(k, c)| {
+                wire::trial(c, frames)
+                    .map(|t| (c.id, t))
+                    .map_err(|e| Status::invalid_argument(format!("candidates[{k}].{e}")))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let cancel = Arc::new(AtomicBool::new(false));
+        let _stop = CancelOnDrop(Arc::clone(&cancel));
+        let runs = trials.into_iter().map(|(id, trial)| {
+            let (scene, inner, cancel, slots) = (
+                Arc::clone(&scene),
+                inner.clone(),
+                Arc::clone(&cancel),
+                Arc::clone(&self.slots),
+            );
+            async move {
+                let _slot = slots
+                    .acquire_owned()
+                    .await
+                    .map_err(|_| Status::unavailable("the worker is shutting down"))?;
+                let outcome = tokio::task::spawn_blocking(move || {
+                    let fit = fit_frames(
+                        &scene.data.scene,
+                        &scene.observations,
+                        &trial.fabric,
+                        &trial.pose,
+                        trial.frames,
+                        &inner,
+                        trial.abandon_above,
+                        &cancel,
+                    );
+                    TrialOutcome::from(fit)
+                })
+                .await
+                .unwrap_or_else(|e| TrialOutcome::failed(format!("the evaluation panicked: {e}")));
+                debug!(candidate = id, error = outcome.total_error, "evaluated");
+                Ok::<_, Status>(wire::candidate_result(id, &outcome))
+            }
+        });
+        let results = futures::future::join_all(runs)
+            .await
+            .into_iter()
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Response::new(pb::EvaluateResponse { results }))
+    }
+}
+
+/// Serves `service` on `listener`, registered with `coordinator` (advertised as `advertise`)
+/// when given, until `shutdown`; in-flight calls finish first.
+pub async fn serve(
+    service: WorkerService,
+    listener: TcpListener,
+    coordinator: Option<(String, String)>,
+    shutdown: impl std::future::Future<Output = ()> + Send,
+) -> Result<(), tonic::transport::Error> {
+    let limit = service.options.max_message_bytes;
+    let threads = service.options.threads as u32;
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health.set_serving::<WorkerServer<WorkerService>>().await;
+    let mut server = tonic::transport::Server::builder().add_service(health_service);
+    if let Ok(reflection) = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+    {
+        server = server.add_service(reflection);
+    }
+    let registration = coordinator.map(|(coordinator, advertise)| {
+        let name = hostname();
+        tokio::spawn(crate::keep_registered(coordinator, advertise, threads, name))
+    });
+    info!(addr = ?listener.local_addr().ok(), threads, "worker listening");
+    let served = server
+        .add_service(
+            WorkerServer::new(service)
+                .max_decoding_message_size(limit)
+                .max_encoding_message_size(limit),
+        )
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .await;
+    if let Some(r) = registration {
+        r.abort();
+    }
+    served
+}
+
+fn hostname() -> String {
+    std::fs::read_to_string(Path::new("/etc/hostname"))
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "worker".into())
+}
