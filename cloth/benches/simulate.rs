@@ -2,11 +2,18 @@
 //! 1e-5) of the lift-corner scene — the second of its four seconds, where the corner rises
 //! fastest and the cloth leaves the ground — for grids of 10×10 to 80×80 particles. Prints the
 //! solver's work counters once per grid, outside timing.
+//!
+//! `attract`: the cost of attractors, as one frame of that second on the 20×20 grid with no
+//! attractors and with 50 of each law, their markers 1 cm off where the frame takes the cloth,
+//! and with 50 that do not pull (stiffness 0), whose cost is the attractors' bookkeeping alone.
 
 use std::hint::black_box;
 use std::time::Duration;
 
-use clothfit_cloth::dynamics::{ClothState, SimError};
+use clothfit_cloth::dynamics::{
+    AttractionLaw, Attractor, AttractorTarget, ClothState, SimError, Simulator,
+};
+use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::Pose;
 use clothfit_cloth::pipeline::ForwardRun;
 use clothfit_cloth::scene::InitialPose;
@@ -92,5 +99,109 @@ fn simulate(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, simulate);
+/// Attractors in the attract bench.
+const ATTRACTORS: usize = 50;
+
+/// `ATTRACTORS` attractors of `law` spread over the triangles, each 1 cm off its surface
+/// point in `x`.
+fn spread_attractors(
+    synth: &SynthScene,
+    x: &[Vec3],
+    law: AttractionLaw,
+    stiffness: f64,
+) -> Vec<Attractor> {
+    let triangles = synth.scene.grid.triangles();
+    let stride = triangles.len() / ATTRACTORS;
+    (0..ATTRACTORS)
+        .map(|k| {
+            let probe = Attractor::new(
+                triangles[k * stride],
+                [0.2, 0.3, 0.5],
+                AttractorTarget::Point(Vec3::zeros()),
+                law,
+                stiffness,
+            );
+            let marker = probe.surface_point(x) + Vec3::new(0.006, 0.008, 0.0);
+            Attractor {
+                target: AttractorTarget::Point(marker),
+                ..probe
+            }
+        })
+        .collect()
+}
+
+fn attract(c: &mut Criterion) {
+    let (synth, start) = scene(20);
+    let dt = 1.0 / synth.scene.fps;
+    let targets = &synth.driven[1];
+    let driven: Vec<usize> = synth.scene.driven.iter().map(|d| d.index).collect();
+    let fresh = || {
+        let mut sim = Simulator::new(
+            &synth.scene.grid,
+            &synth.fabric,
+            &synth.scene.sim,
+            synth.scene.gravity,
+            &driven,
+        );
+        sim.set_state(&start);
+        sim
+    };
+    // Where the frame takes the cloth with nothing pulling: the markers' reference.
+    let mut reference = fresh();
+    reference
+        .advance_frame(dt, targets)
+        .expect("the frame is stable");
+    let x = reference.state().positions.clone();
+    let cases = [
+        ("none", Vec::new()),
+        // No pull, so the same solver work as none: the difference is the attractors'
+        // bookkeeping alone.
+        (
+            "linear_k0",
+            spread_attractors(&synth, &x, AttractionLaw::Linear, 0.0),
+        ),
+        (
+            "linear",
+            spread_attractors(&synth, &x, AttractionLaw::Linear, 100.0),
+        ),
+        (
+            "reciprocal",
+            spread_attractors(&synth, &x, AttractionLaw::Reciprocal, 0.01),
+        ),
+        (
+            "inverse_square",
+            spread_attractors(&synth, &x, AttractionLaw::InverseSquare, 1e-4),
+        ),
+    ];
+    let mut group = c.benchmark_group("attract_20x20_frame");
+    group.sample_size(50);
+    for (name, attractors) in &cases {
+        let mut sim = fresh();
+        sim.set_attractors(attractors).expect("valid attractors");
+        sim.advance_frame(dt, targets).expect("stable");
+        let k = sim.counters();
+        eprintln!(
+            "{name} ({} attractors): steps {} solves {} cg_iterations {} newton {}",
+            attractors.len(),
+            k.steps,
+            k.solves,
+            k.cg_iterations,
+            k.newton_iterations,
+        );
+        group.bench_function(BenchmarkId::from_parameter(name), |b| {
+            b.iter(|| {
+                sim.set_state(&start);
+                sim.set_attractors(attractors).expect("valid attractors");
+                sim.advance_frame(dt, targets).expect("stable");
+                let last = &sim.state().positions;
+                assert!((last[driven[0]] - targets[0]).norm() < 1e-9);
+                assert!(last.iter().all(|p| p.iter().all(|v| v.is_finite())));
+                black_box(last.len())
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, simulate, attract);
 criterion_main!(benches);

@@ -1,7 +1,7 @@
 //! `clothfit-cloth`: the pure core of clothfit.
 //!
 //! - [`model`]: fabric parameters ([`model::Fabric`]) and the particle grid ([`model::ClothGrid`]).
-//! - [`dynamics`]: the implicit mass-spring simulator.
+//! - [`dynamics`]: the implicit mass-spring simulator and its attractors ([`dynamics::Attractor`]).
 //! - [`camera`]: calibrated OpenCV pinhole cameras.
 //! - [`raster`]: bit-packed silhouettes, rasterisation, XOR/IoU scores.
 //! - [`scene`]: the validated scene description and its typed errors.

@@ -31,4 +31,30 @@ pub enum SimError {
     TargetCount { expected: usize, got: usize },
     #[error("driven-point target {index} is not finite")]
     NonFiniteTarget { index: usize },
+    #[error("attractor {index} is invalid: {reason}")]
+    InvalidAttractor {
+        index: usize,
+        #[source]
+        reason: AttractorError,
+    },
+}
+
+/// What is wrong with an [`Attractor`](super::Attractor).
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum AttractorError {
+    #[error("particle {particle} is not on a cloth of {particles} particles")]
+    ParticleOutOfRange { particle: usize, particles: usize },
+    #[error("its triangle names a particle twice")]
+    RepeatedParticle,
+    #[error("weights {weights:?} are not barycentric (each >= 0, summing to 1)")]
+    NotBarycentric { weights: [Real; 3] },
+    #[error("stiffness {stiffness} is not finite and >= 0")]
+    BadStiffness { stiffness: Real },
+    #[error("softening distance {softening} m is not finite and > 0")]
+    BadSoftening { softening: Real },
+    #[error("its target is not finite")]
+    NonFiniteTarget,
+    #[error("its ray has no direction")]
+    ZeroDirection,
 }

@@ -1,5 +1,7 @@
-//! The mass-spring simulator: springs, implicit Euler with a filtered PCG solve, constraints.
+//! The mass-spring simulator: springs, implicit Euler with a filtered PCG solve, constraints,
+//! attractors.
 
+mod attractor;
 mod error;
 mod multigrid;
 mod params;
@@ -8,7 +10,8 @@ mod springs;
 mod state;
 mod system;
 
-pub use error::{Divergence, SimError};
+pub use attractor::{AttractionLaw, Attractor, AttractorTarget};
+pub use error::{AttractorError, Divergence, SimError};
 pub use params::{SimParams, Substeps};
 pub use simulator::{SimCounters, Simulator};
 pub use springs::SpringSet;

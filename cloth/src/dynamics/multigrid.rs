@@ -149,7 +149,9 @@ impl Multigrid {
     }
 
     /// Linearises every coarse level at the fine positions `x`, with step `h` and mass damping
-    /// `damping`. Air drag is left out of the coarse levels: it only weakens the correction.
+    /// `damping`. Air drag and attractors are left out of the coarse levels: they only weaken
+    /// the correction. The cycle stays symmetric positive definite because any such coarse
+    /// operator keeps it so as long as the fine smoother, which includes them, converges.
     pub fn linearise(&mut self, x: &[Vec3], h: Real, damping: Real) {
         let mut finer = x;
         for level in &mut self.levels {
@@ -245,13 +247,34 @@ fn vcycle(
 
 #[cfg(test)]
 mod tests {
-    use super::super::system::Constraint;
+    use super::super::system::{AttractionTerm, Constraint};
     use super::*;
 
     /// CG needs a symmetric positive-definite preconditioner: `xᵀ M y = yᵀ M x` and
     /// `xᵀ M x > 0` on the free components, with driven and resting particles filtered.
     #[test]
     fn vcycle_is_symmetric_and_positive() {
+        check_vcycle(&[]);
+    }
+
+    /// Attractors enter the fine level only; the cycle must stay symmetric and positive with
+    /// them, strong ones included.
+    #[test]
+    fn vcycle_is_symmetric_and_positive_with_attractors() {
+        let ray = [0.8, -0.3, -0.2, 0.5, -0.4, 0.7];
+        let point = [1.0, 0.0, 0.0, 1.0, 0.0, 1.0];
+        let terms: Vec<AttractionTerm> = [(3, 1e3, point), (150, 10.0, ray), (200, 1e6, point)]
+            .iter()
+            .map(|&(i, scale, block)| AttractionTerm {
+                corners: [i, i + 1, i + 21],
+                weights: [0.2, 0.3, 0.5],
+                block: block.map(|v: Real| v * scale * 1e-4),
+            })
+            .collect();
+        check_vcycle(&terms);
+    }
+
+    fn check_vcycle(attraction: &[AttractionTerm]) {
         let grid = ClothGrid::new(20, 17, 1.0, 0.8);
         let fabric = Fabric::default();
         let springs = SpringSet::new(&grid, &fabric);
@@ -264,6 +287,7 @@ mod tests {
             .collect();
         let mut system = ImplicitSystem::default();
         system.linearise(&springs, &mass, &x, 0.01, 0.1);
+        system.attraction.extend_from_slice(attraction);
         system.build_preconditioner(&springs);
         system.constraint = (0..grid.len())
             .map(|i| match i % 7 {

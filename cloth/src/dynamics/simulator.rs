@@ -1,12 +1,13 @@
 use crate::math::{Real, Vec3};
 use crate::model::{ClothGrid, Fabric};
 
+use super::attractor::Attractor;
 use super::error::{Divergence, SimError};
 use super::multigrid::Multigrid;
 use super::params::{SimParams, Substeps};
 use super::springs::SpringSet;
 use super::state::ClothState;
-use super::system::{CgScratch, Constraint, ImplicitSystem};
+use super::system::{AttractionTerm, CgScratch, Constraint, ImplicitSystem};
 
 /// Particles faster than this are taken as a sign of runaway energy, m/s.
 const MAX_SPEED: Real = 1.0e3;
@@ -55,7 +56,9 @@ pub struct SimCounters {
 /// A mass-spring cloth integrated with implicit Euler (Baraff & Witkin 1998): one linearised
 /// Newton step per substep, solved by conjugate gradients in which driven points and ground
 /// contacts are exact constraints (filtered CG), preconditioned by a geometric-multigrid V-cycle
-/// on grids of 12×12 and more and by Jacobi below.
+/// on grids of 12×12 and more and by Jacobi below. [`Attractor`]s, set per frame with
+/// [`set_attractors`](Simulator::set_attractors), pull points of the surface toward markers or
+/// camera rays; with none set, none of their code runs.
 ///
 /// ```
 /// use clothfit_cloth::dynamics::{SimParams, Simulator};
@@ -80,6 +83,8 @@ pub struct Simulator {
     mass: Vec<Real>,
     area: Vec<Real>,
     driven: Vec<usize>,
+    /// Pulls on the surface for the coming frames; empty unless tracks are in use.
+    attractors: Vec<Attractor>,
     state: ClothState,
     counters: SimCounters,
     scratch: Scratch,
@@ -132,6 +137,7 @@ impl Simulator {
             mass,
             area,
             driven: driven.to_vec(),
+            attractors: Vec::new(),
             state,
             counters: SimCounters::default(),
             scratch,
@@ -168,12 +174,36 @@ impl Simulator {
         &self.driven
     }
 
+    /// Pulls the cloth toward `attractors` from now on, replacing the ones set before (an empty
+    /// slice removes them). Targets move from frame to frame, so trackers call this before
+    /// each [`advance_frame`](Simulator::advance_frame). On error the previous attractors stay.
+    pub fn set_attractors(&mut self, attractors: &[Attractor]) -> Result<(), SimError> {
+        let particles = self.grid.len();
+        for (index, a) in attractors.iter().enumerate() {
+            a.validate(particles)
+                .map_err(|reason| SimError::InvalidAttractor { index, reason })?;
+        }
+        self.attractors.clear();
+        self.attractors.extend_from_slice(attractors);
+        Ok(())
+    }
+
+    /// Removes every attractor.
+    pub fn clear_attractors(&mut self) {
+        self.attractors.clear();
+    }
+
+    /// The attractors in effect.
+    pub fn attractors(&self) -> &[Attractor] {
+        &self.attractors
+    }
+
     /// Work counters since construction.
     pub fn counters(&self) -> SimCounters {
         self.counters
     }
 
-    /// Kinetic plus elastic plus gravitational energy, J.
+    /// Kinetic plus elastic plus gravitational energy, J, plus the attractors' potential.
     pub fn energy(&self) -> Real {
         let x = &self.state.positions;
         let kinetic: Real = self
@@ -188,7 +218,8 @@ impl Simulator {
             .zip(&self.mass)
             .map(|(p, m)| -m * self.gravity.dot(p))
             .sum();
-        kinetic + gravity + self.springs.energy(x)
+        let attraction: Real = self.attractors.iter().map(|a| a.energy(x)).sum();
+        kinetic + gravity + self.springs.energy(x) + attraction
     }
 
     /// Advances one video frame of `frame_dt` seconds. Driven points move linearly from where
@@ -388,6 +419,18 @@ impl Simulator {
             force[a] -= lap;
             force[c] -= lap;
             force[b] += lap * 2.0;
+        }
+        let h2 = h * h;
+        for a in &self.attractors {
+            let (f, k) = a.linearise(a.surface_point(x));
+            for (&i, &w) in a.triangle.iter().zip(&a.weights) {
+                force[i as usize] += f * w;
+            }
+            system.attraction.push(AttractionTerm {
+                corners: a.triangle,
+                weights: a.weights,
+                block: k.map(|v| v * h2),
+            });
         }
         system.build_preconditioner(&self.springs);
         multigrid.linearise(x, h, damping);

@@ -31,8 +31,8 @@ impl Constraint {
 }
 
 /// The implicit-Euler system `A Δv = b`, `A = M − h ∂f/∂v − h² ∂f/∂x`, stored matrix-free as
-/// per-particle diagonal terms plus per-spring and per-stencil terms linearised at the step's
-/// start positions.
+/// per-particle diagonal terms plus per-spring, per-stencil and per-attractor terms linearised
+/// at the step's start positions.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct ImplicitSystem {
     /// `m (1 + h c)` per particle.
@@ -46,6 +46,8 @@ pub(crate) struct ImplicitSystem {
     pub blocks: Vec<[Real; 6]>,
     /// `h²` times the bending stencil constants.
     pub bend: Vec<Real>,
+    /// Per attractor, its linearised term of A (`attractor.rs`); empty when there are none.
+    pub attraction: Vec<AttractionTerm>,
     /// Jacobi preconditioner: the inverse of A's diagonal, per particle and axis.
     pub inv_diag: Vec<Vec3>,
     /// Per particle, the multigrid smoother's block: A's diagonal block plus
@@ -54,6 +56,15 @@ pub(crate) struct ImplicitSystem {
     /// The smoother's blocks inverted on the free components (`prepare_smoother`).
     pub smoother: Vec<Mat3>,
     pub constraint: Vec<Constraint>,
+}
+
+/// An attractor's part of A: `wᵢ wⱼ B` between corners `i` and `j` of its triangle, where
+/// `B = h² K` is its symmetric 3×3 stiffness block `[xx, xy, xz, yy, yz, zz]`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct AttractionTerm {
+    pub corners: [u32; 3],
+    pub weights: [Real; 3],
+    pub block: [Real; 6],
 }
 
 /// The outcome of one linear solve.
@@ -125,6 +136,7 @@ impl ImplicitSystem {
         self.bend.clear();
         self.bend
             .extend(springs.bend_stiffness.iter().map(|&k| h2 * k));
+        self.attraction.clear();
     }
 
     /// Zeroes the constrained components of `v`.
@@ -252,6 +264,14 @@ impl ImplicitSystem {
                 out_next[i] += lap;
             }
         }
+        for t in &self.attraction {
+            let [a, b, c] = t.corners.map(|i| i as usize);
+            let [wa, wb, wc] = t.weights;
+            let y = block_mul(&t.block, p[a] * wa + p[b] * wb + p[c] * wc);
+            out[a] += y * wa;
+            out[b] += y * wb;
+            out[c] += y * wc;
+        }
     }
 
     /// Fills the spring blocks, `inv_diag` and the smoother's blocks from the linearised terms.
@@ -292,6 +312,21 @@ impl ImplicitSystem {
             for (i, w_ii, w_off) in [(a, 1.0, 3.0), (b, 4.0, 4.0), (c, 1.0, 3.0)] {
                 diag[i as usize] += Mat3::identity() * (w_ii * k);
                 off[i as usize] += Vec3::repeat(w_off * k);
+            }
+        }
+        // Attractors couple their triangle's corners: wᵢ² B on the diagonal, wᵢ wⱼ B off it.
+        for t in &self.attraction {
+            let m = &t.block;
+            let block = Mat3::new(m[0], m[1], m[2], m[1], m[3], m[4], m[2], m[4], m[5]);
+            let rows = Vec3::new(
+                m[0].abs() + m[1].abs() + m[2].abs(),
+                m[1].abs() + m[3].abs() + m[4].abs(),
+                m[2].abs() + m[4].abs() + m[5].abs(),
+            );
+            for (k, (&i, &w)) in t.corners.iter().zip(&t.weights).enumerate() {
+                let others: Real = (1..3).map(|s| t.weights[(k + s) % 3].abs()).sum();
+                diag[i as usize] += block * (w * w);
+                off[i as usize] += rows * (w.abs() * others);
             }
         }
         self.inv_diag.clear();
@@ -485,6 +520,58 @@ mod tests {
                     "{nu}x{nv}: {g} vs {e}"
                 );
             }
+        }
+    }
+
+    /// An attractor couples its corners `i`, `j` by `wᵢ wⱼ B` in A, and the Jacobi diagonal
+    /// takes `wᵢ² B`'s diagonal.
+    #[test]
+    fn attraction_terms_couple_corners_by_weight_products() {
+        let grid = ClothGrid::new(4, 4, 1.0, 1.0);
+        let springs = SpringSet::new(&grid, &Fabric::default());
+        let x = grid.flat_positions(&Default::default());
+        let mass = vec![0.01; grid.len()];
+        let mut system = ImplicitSystem::default();
+        system.linearise(&springs, &mass, &x, 0.01, 0.1);
+        system.build_preconditioner(&springs);
+        let (inv_before, mut without) = (system.inv_diag.clone(), vec![Vec3::zeros(); 16]);
+        let v: Vec<Vec3> = (0..16)
+            .map(|i| Vec3::new((i as Real).sin(), 1.0, (0.3 * i as Real).cos()))
+            .collect();
+        system.apply(&springs, &v, &mut without);
+        let term = AttractionTerm {
+            corners: [5, 6, 10],
+            weights: [0.2, 0.3, 0.5],
+            block: [2.0, 0.1, -0.2, 3.0, 0.4, 1.5],
+        };
+        system.attraction.push(term);
+        system.build_preconditioner(&springs);
+        let mut with = vec![Vec3::zeros(); 16];
+        system.apply(&springs, &v, &mut with);
+        let b = &term.block;
+        let block = Mat3::new(b[0], b[1], b[2], b[1], b[3], b[4], b[2], b[4], b[5]);
+        for p in 0..16 {
+            let mut expected = without[p];
+            let mut diag = inv_before[p].map(|d| 1.0 / d);
+            for (&i, &wi) in term.corners.iter().zip(&term.weights) {
+                if i as usize != p {
+                    continue;
+                }
+                for (&j, &wj) in term.corners.iter().zip(&term.weights) {
+                    expected += block * v[j as usize] * (wi * wj);
+                }
+                diag += block.diagonal() * (wi * wi);
+            }
+            assert!(
+                (with[p] - expected).norm() < 1e-12,
+                "row {p}: {} vs {expected}",
+                with[p]
+            );
+            let inv = diag.map(|d| 1.0 / d);
+            assert!(
+                (system.inv_diag[p] - inv).norm() < 1e-12 * inv.norm(),
+                "diag {p}"
+            );
         }
     }
 }
