@@ -55,7 +55,11 @@ pub enum Command {
 #[derive(Debug, Args, Clone)]
 pub struct ConnectArgs {
     /// The coordinator's URL.
-    #[arg(long, env = "CLOTHFIT_COORDINATOR", default_value = "http://127.0.0.1:50051")]
+    #[arg(
+        long,
+        env = "CLOTHFIT_COORDINATOR",
+        default_value = "http://127.0.0.1:50051"
+    )]
     pub coordinator: String,
 }
 

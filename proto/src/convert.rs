@@ -124,7 +124,8 @@ impl TryFrom<&pb::Pose> for Pose {
     type Error = ConversionError;
 
     fn try_from(p: &pb::Pose) -> Result<Self, Self::Error> {
-        let origin = Vec3::try_from(required(&p.origin, "origin")?).map_err(|e| e.within("origin"))?;
+        let origin =
+            Vec3::try_from(required(&p.origin, "origin")?).map_err(|e| e.within("origin"))?;
         Ok(Pose {
             origin: [origin.x, origin.y, origin.z],
             yaw_deg: finite(p.yaw_deg, "yaw_deg")?,

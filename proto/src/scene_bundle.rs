@@ -15,15 +15,13 @@ use crate::ConversionError;
 /// against the files, before anything is sent.
 pub fn bundle_from_dir(dir: &Path) -> Result<(SceneData, pb::SceneBundle), SceneError> {
     let data = load_scene(dir)?;
-    let read = |path: PathBuf| {
-        std::fs::read(&path).map_err(|source| SceneError::Read { path, source })
-    };
-    let scene_toml = String::from_utf8(read(dir.join(SCENE_FILE))?).map_err(|e| {
-        SceneError::Read {
+    let read =
+        |path: PathBuf| std::fs::read(&path).map_err(|source| SceneError::Read { path, source });
+    let scene_toml =
+        String::from_utf8(read(dir.join(SCENE_FILE))?).map_err(|e| SceneError::Read {
             path: dir.join(SCENE_FILE),
             source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
-        }
-    })?;
+        })?;
     let mut silhouettes = Vec::new();
     for camera in &data.scene.cameras {
         for frame in 0..data.scene.frames {
@@ -71,7 +69,10 @@ pub fn bundle_files(
     origin: &Path,
 ) -> Result<InMemoryScene, ConversionError> {
     let mut files = BTreeMap::new();
-    files.insert(PathBuf::from(SCENE_FILE), bundle.scene_toml.clone().into_bytes());
+    files.insert(
+        PathBuf::from(SCENE_FILE),
+        bundle.scene_toml.clone().into_bytes(),
+    );
     for (k, s) in bundle.silhouettes.iter().enumerate() {
         let field = format!("silhouettes[{k}]");
         if s.camera.is_empty() || !is_plain_name(&s.camera) {
@@ -93,9 +94,7 @@ pub fn bundle_files(
     }
     for (k, f) in bundle.files.iter().enumerate() {
         let rel = PathBuf::from(&f.path);
-        let relative = rel
-            .components()
-            .all(|c| matches!(c, Component::Normal(_)));
+        let relative = rel.components().all(|c| matches!(c, Component::Normal(_)));
         if f.path.is_empty() || !relative {
             return Err(ConversionError::new(
                 format!("files[{k}].path"),

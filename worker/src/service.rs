@@ -83,7 +83,8 @@ impl Worker for WorkerService {
             let data = tokio::task::spawn_blocking(move || decode_scene(&bundle))
                 .await
                 .map_err(|e| Status::internal(e.to_string()))??;
-            self.scenes.insert(id.clone(), Arc::new(LoadedScene::new(data)));
+            self.scenes
+                .insert(id.clone(), Arc::new(LoadedScene::new(data)));
             info!(scene = %id, "scene loaded");
         }
         Ok(Response::new(pb::LoadSceneResponse { scene_id: id }))
@@ -182,7 +183,12 @@ pub async fn serve(
     }
     let registration = coordinator.map(|(coordinator, advertise)| {
         let name = hostname();
-        tokio::spawn(crate::keep_registered(coordinator, advertise, threads, name))
+        tokio::spawn(crate::keep_registered(
+            coordinator,
+            advertise,
+            threads,
+            name,
+        ))
     });
     info!(addr = ?listener.local_addr().ok(), threads, "worker listening");
     let served = server

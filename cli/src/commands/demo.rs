@@ -40,14 +40,28 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     let mut processes = Processes::default();
     let addr = processes.start(
         "coordinator",
-        &["coordinator", "--listen", "127.0.0.1:0", "--data", &path_arg(&store)?],
+        &[
+            "coordinator",
+            "--listen",
+            "127.0.0.1:0",
+            "--data",
+            &path_arg(&store)?,
+        ],
         &logs,
     )?;
     let url = format!("http://{addr}");
     for k in 0..args.workers {
         processes.start(
             &format!("worker-{k}"),
-            &["worker", "--listen", "127.0.0.1:0", "--coordinator", &url, "--threads", "1"],
+            &[
+                "worker",
+                "--listen",
+                "127.0.0.1:0",
+                "--coordinator",
+                &url,
+                "--threads",
+                "1",
+            ],
             &logs,
         )?;
     }
@@ -80,7 +94,11 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         println!("job {id} submitted");
         let job = watch_job(&connect_args, &id).await?;
         if job.state != pb::JobState::Succeeded as i32 {
-            bail!("the job ended {}: {}", clothfit_coordinator::service::state_name(job.state), job.message);
+            bail!(
+                "the job ended {}: {}",
+                clothfit_coordinator::service::state_name(job.state),
+                job.message
+            );
         }
         client
             .get_result(pb::GetResultRequest { job_id: id })
@@ -120,7 +138,10 @@ impl Processes {
             .stderr(stderr)
             .spawn()
             .with_context(|| format!("starting the {name}"))?;
-        let stdout = child.stdout.take().context("reading the process's output")?;
+        let stdout = child
+            .stdout
+            .take()
+            .context("reading the process's output")?;
         self.children.push((name.to_string(), child));
         let (tx, rx) = mpsc::channel();
         std::thread::spawn(move || {

@@ -67,7 +67,13 @@ pub fn run(args: &FitArgs) -> Result<()> {
     if outcome.cancelled {
         warn!("cancelled: writing the best result found so far");
     }
-    report(&args.out, Some(&args.scene), &data, &outcome, config.threads as u32)
+    report(
+        &args.out,
+        Some(&args.scene),
+        &data,
+        &outcome,
+        config.threads as u32,
+    )
 }
 
 /// Writes a fit's result directory and prints its summary, with the accuracy against the

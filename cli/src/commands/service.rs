@@ -151,7 +151,10 @@ pub async fn watch_job(connect_args: &ConnectArgs, id: &str) -> Result<pb::Job> 
                 return Ok(job);
             }
             Ok(None) => {}
-            Err(e) if e.downcast_ref::<tonic::Status>().is_some_and(|s| s.code() == tonic::Code::NotFound) => {
+            Err(e)
+                if e.downcast_ref::<tonic::Status>()
+                    .is_some_and(|s| s.code() == tonic::Code::NotFound) =>
+            {
                 bar.finish_and_clear();
                 return Err(e);
             }
@@ -170,7 +173,11 @@ pub async fn watch_job(connect_args: &ConnectArgs, id: &str) -> Result<pb::Job> 
 
 /// One connection's worth of watching: `Some(job)` once it finished, `None` if the stream
 /// ended early.
-async fn follow(connect_args: &ConnectArgs, id: &str, bar: &ProgressBar) -> Result<Option<pb::Job>> {
+async fn follow(
+    connect_args: &ConnectArgs,
+    id: &str,
+    bar: &ProgressBar,
+) -> Result<Option<pb::Job>> {
     let mut client = connect(connect_args).await?;
     let mut stream = client
         .watch_job(pb::WatchJobRequest {

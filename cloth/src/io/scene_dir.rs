@@ -134,25 +134,27 @@ fn load_masks(
             let rel = mask_file(name, frame);
             let path = files.path(&rel);
             let bytes = files.read(&rel).map_err(MaskReadError::Io);
-            let mask = bytes.and_then(|b| decode_mask_bytes(&b)).map_err(|e| match e {
-                MaskReadError::Io(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    SceneError::MissingMask {
+            let mask = bytes
+                .and_then(|b| decode_mask_bytes(&b))
+                .map_err(|e| match e {
+                    MaskReadError::Io(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                        SceneError::MissingMask {
+                            camera: name.clone(),
+                            frame,
+                            path: path.clone(),
+                        }
+                    }
+                    MaskReadError::Io(source) => SceneError::Read {
+                        path: path.clone(),
+                        source,
+                    },
+                    MaskReadError::Decode(source) => SceneError::MaskDecode {
                         camera: name.clone(),
                         frame,
                         path: path.clone(),
-                    }
-                }
-                MaskReadError::Io(source) => SceneError::Read {
-                    path: path.clone(),
-                    source,
-                },
-                MaskReadError::Decode(source) => SceneError::MaskDecode {
-                    camera: name.clone(),
-                    frame,
-                    path: path.clone(),
-                    source,
-                },
-            })?;
+                        source,
+                    },
+                })?;
             let found = (mask.width(), mask.height());
             if found != expected {
                 return Err(SceneError::MaskSize {

@@ -142,7 +142,11 @@ impl GssIterator {
             let direction = ready[self.rng.gen_range(0..ready.len())];
             let step = self.directions[direction].step;
             let variable = direction / 2;
-            let sign = if direction.is_multiple_of(2) { 1.0 } else { -1.0 };
+            let sign = if direction.is_multiple_of(2) {
+                1.0
+            } else {
+                -1.0
+            };
             let mut point = self.best_point.clone();
             point[variable] = (point[variable] + sign * step).clamp(0.0, 1.0);
             if (point[variable] - self.best_point[variable]).abs() <= self.same_point_tolerance {

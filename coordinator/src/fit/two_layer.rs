@@ -12,8 +12,8 @@ use crate::apps::{
 };
 
 use super::inner_fit::{replay, InnerFit};
-use super::trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
+use super::trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::FitConfig;
 
 /// Frames the inner fit runs to choose between poses that frame 0 cannot tell apart.
@@ -193,7 +193,10 @@ async fn fit_async(
         }
     });
     let result = search.run(&objective).await;
-    let tally = objective.tally.into_inner().unwrap_or_else(|p| p.into_inner());
+    let tally = objective
+        .tally
+        .into_inner()
+        .unwrap_or_else(|p| p.into_inner());
     let Some((fabric, outcome)) = tally.best else {
         let reason = match result {
             Err(e) => e.to_string(),

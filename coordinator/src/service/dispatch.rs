@@ -332,7 +332,9 @@ impl Dispatcher {
         };
         let outcome = match tokio::time::timeout(deadline + Duration::from_secs(1), outcome).await {
             Ok(r) => r,
-            Err(_) => Err(tonic::Status::deadline_exceeded("no answer within the deadline")),
+            Err(_) => Err(tonic::Status::deadline_exceeded(
+                "no answer within the deadline",
+            )),
         };
 
         let mut state = self.lock();
@@ -350,9 +352,8 @@ impl Dispatcher {
                 }
                 other => {
                     let ids: Vec<u64> = other.iter().map(|r| r.id).collect();
-                    let reason = format!(
-                        "it answered candidates {ids:?} when sent candidate {expected}"
-                    );
+                    let reason =
+                        format!("it answered candidates {ids:?} when sent candidate {expected}");
                     requeue(&mut state, ticket);
                     remove_worker(&mut state, &worker, &reason);
                 }
@@ -386,7 +387,10 @@ fn next_ticket(state: &mut State) -> Option<Ticket> {
             let next = match &after {
                 Some(last) => state
                     .queues
-                    .range::<String, _>((std::ops::Bound::Excluded(last.clone()), std::ops::Bound::Unbounded))
+                    .range::<String, _>((
+                        std::ops::Bound::Excluded(last.clone()),
+                        std::ops::Bound::Unbounded,
+                    ))
                     .next()
                     .map(|(k, _)| k.clone()),
                 None => None,

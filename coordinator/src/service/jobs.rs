@@ -225,7 +225,8 @@ impl Jobs {
             replayed: AtomicU64::new(0),
         };
         let progress = {
-            let (updates, stored, store) = (updates.clone(), stored.clone(), Arc::clone(&self.store));
+            let (updates, stored, store) =
+                (updates.clone(), stored.clone(), Arc::clone(&self.store));
             move |p: &crate::apps::Progress| {
                 let job = pb::Job {
                     evaluations: p.evaluations,
@@ -335,7 +336,11 @@ impl Jobs {
             .filter_map(|s| s.job)
             .map(|j| self.get(&j.id).unwrap_or(j))
             .collect();
-        jobs.sort_by(|a, b| b.created_unix_ms.cmp(&a.created_unix_ms).then(a.id.cmp(&b.id)));
+        jobs.sort_by(|a, b| {
+            b.created_unix_ms
+                .cmp(&a.created_unix_ms)
+                .then(a.id.cmp(&b.id))
+        });
         Ok(jobs)
     }
 
@@ -468,7 +473,8 @@ pub fn fit_outcome(r: &pb::FitResult) -> Result<FitOutcome, ConversionError> {
     use clothfit_cloth::math::Vec3;
     use clothfit_cloth::model::{Fabric, Pose};
 
-    let fabric = Fabric::try_from(required(&r.fabric, "fabric")?).map_err(|e| e.within("fabric"))?;
+    let fabric =
+        Fabric::try_from(required(&r.fabric, "fabric")?).map_err(|e| e.within("fabric"))?;
     let pose = Pose::try_from(required(&r.pose, "pose")?).map_err(|e| e.within("pose"))?;
     let estimated = r
         .estimated_pose

@@ -130,7 +130,10 @@ impl Coordinator for CoordinatorService {
         Ok(Response::new(pb::SubmitJobResponse { job_id }))
     }
 
-    async fn get_job(&self, request: Request<pb::GetJobRequest>) -> Result<Response<pb::Job>, Status> {
+    async fn get_job(
+        &self,
+        request: Request<pb::GetJobRequest>,
+    ) -> Result<Response<pb::Job>, Status> {
         let id = request.into_inner().job_id;
         Ok(Response::new(self.jobs.get(job_id(&id)?)?))
     }

@@ -33,8 +33,8 @@ pub struct Store {
 impl Store {
     /// Opens (or creates) the store at `path`.
     pub fn open(path: &Path) -> Result<Store, StoreError> {
-        let db = Database::create(path)
-            .map_err(|e| StoreError(format!("{}: {e}", path.display())))?;
+        let db =
+            Database::create(path).map_err(|e| StoreError(format!("{}: {e}", path.display())))?;
         Store::init(db)
     }
 
@@ -57,7 +57,11 @@ impl Store {
     }
 
     pub fn put_job(&self, job: &pb::StoredJob) -> Result<(), StoreError> {
-        self.put(JOBS, job.job.as_ref().map_or("", |j| &j.id), &job.encode_to_vec())
+        self.put(
+            JOBS,
+            job.job.as_ref().map_or("", |j| &j.id),
+            &job.encode_to_vec(),
+        )
     }
 
     pub fn job(&self, id: &str) -> Result<Option<pb::StoredJob>, StoreError> {
@@ -114,7 +118,12 @@ impl Store {
         self.get(RESULTS, job)
     }
 
-    fn put(&self, table: TableDefinition<&str, &[u8]>, key: &str, value: &[u8]) -> Result<(), StoreError> {
+    fn put(
+        &self,
+        table: TableDefinition<&str, &[u8]>,
+        key: &str,
+        value: &[u8],
+    ) -> Result<(), StoreError> {
         let tx = self.db.begin_write().map_err(fail)?;
         tx.open_table(table)
             .map_err(fail)?
@@ -131,7 +140,9 @@ impl Store {
         let tx = self.db.begin_read().map_err(fail)?;
         let table = tx.open_table(table).map_err(fail)?;
         let value = table.get(key).map_err(fail)?;
-        value.map(|v| M::decode(v.value()).map_err(fail)).transpose()
+        value
+            .map(|v| M::decode(v.value()).map_err(fail))
+            .transpose()
     }
 }
 

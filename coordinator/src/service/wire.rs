@@ -33,7 +33,10 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
             if v >= 0.0 {
                 Ok(v)
             } else {
-                Err(ConversionError::new(field, format!("must be >= 0, got {v}")))
+                Err(ConversionError::new(
+                    field,
+                    format!("must be >= 0, got {v}"),
+                ))
             }
         })
     };
@@ -63,7 +66,8 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
 
 /// A candidate as a trial of a scene with `scene_frames` frames.
 pub fn trial(c: &pb::Candidate, scene_frames: u32) -> Result<Trial, ConversionError> {
-    let fabric = Fabric::try_from(required(&c.fabric, "fabric")?).map_err(|e| e.within("fabric"))?;
+    let fabric =
+        Fabric::try_from(required(&c.fabric, "fabric")?).map_err(|e| e.within("fabric"))?;
     let pose = Pose::try_from(required(&c.pose, "pose")?).map_err(|e| e.within("pose"))?;
     if c.frames == 0 || c.frames > scene_frames {
         return Err(ConversionError::new(
@@ -162,14 +166,27 @@ pub fn trial_outcome(
 pub fn trial_key(t: &Trial) -> String {
     let f = &t.fabric;
     let bits = [
-        f.density, f.stretch, f.shear, f.bend, f.damping, f.friction, f.drag,
-        t.pose.origin[0], t.pose.origin[1], t.pose.origin[2], t.pose.yaw_deg,
+        f.density,
+        f.stretch,
+        f.shear,
+        f.bend,
+        f.damping,
+        f.friction,
+        f.drag,
+        t.pose.origin[0],
+        t.pose.origin[1],
+        t.pose.origin[2],
+        t.pose.yaw_deg,
     ];
-    let mut key: String = bits.iter().map(|v| format!("{:016x}", v.to_bits())).collect();
+    let mut key: String = bits
+        .iter()
+        .map(|v| format!("{:016x}", v.to_bits()))
+        .collect();
     key.push_str(&format!(
         "-{}-{}",
         t.frames,
-        t.abandon_above.map_or("none".into(), |b| format!("{:016x}", b.to_bits()))
+        t.abandon_above
+            .map_or("none".into(), |b| format!("{:016x}", b.to_bits()))
     ));
     key
 }
