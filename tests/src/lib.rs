@@ -2,6 +2,8 @@
 //! (`cargo test` builds it, because the `cli` package has integration tests of its own) in
 //! temporary directories.
 
+pub mod cluster;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

@@ -1,0 +1,305 @@
+//! The distributed fit under faults, with real coordinator and worker processes: every run
+//! must complete with the result the local fit gives, bit for bit (deterministic mode).
+
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, OnceLock};
+use std::time::{Duration, Instant};
+
+use clothfit_coordinator::fit::fit_local;
+use clothfit_coordinator::service::{decode_scene, fit_config, fit_result, is_finished};
+use clothfit_proto::coordinator_client::CoordinatorClient;
+use clothfit_proto::{self as pb, bundle_from_dir};
+use clothfit_tests::clothfit;
+use clothfit_tests::cluster::{coordinator_args, free_port, start, worker_args, Process};
+use tonic::transport::Channel;
+
+const NORMAL_TIMEOUT_MS: u64 = 1500;
+const NORMAL_DEADLINE_S: f64 = 120.0;
+
+fn options() -> pb::JobOptions {
+    pb::JobOptions {
+        frames: None,
+        max_evaluations: Some(8),
+        early_abandon: None,
+        warm_start: None,
+    }
+}
+
+/// The test scene (8×8 particles, 10 frames, 160×120), written once per test binary.
+fn scene() -> &'static (tempfile::TempDir, pb::SceneBundle) {
+    static SCENE: OnceLock<(tempfile::TempDir, pb::SceneBundle)> = OnceLock::new();
+    SCENE.get_or_init(|| {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("scene");
+        let p = path.to_str().expect("utf-8").to_string();
+        clothfit(&[
+            "synth",
+            "--out",
+            &p,
+            "--resolution",
+            "8",
+            "--frames",
+            "10",
+            "--size",
+            "160,120",
+        ])
+        .success();
+        let (_, bundle) = bundle_from_dir(&path).expect("scene loads");
+        (dir, bundle)
+    })
+}
+
+/// What the same fit gives in this process, without the service.
+fn reference() -> &'static pb::FitResult {
+    static REFERENCE: OnceLock<pb::FitResult> = OnceLock::new();
+    REFERENCE.get_or_init(|| {
+        let data = decode_scene(&scene().1).expect("scene decodes");
+        let config = fit_config(&options());
+        let outcome =
+            fit_local(&data, &config, |_| {}, Arc::new(AtomicBool::new(false))).expect("fits");
+        fit_result(&outcome)
+    })
+}
+
+/// Asserts two fits agree in everything but timing.
+fn assert_same_fit(found: &pb::FitResult, expected: &pb::FitResult) {
+    assert_eq!(found.fabric, expected.fabric, "fabric");
+    assert_eq!(found.pose, expected.pose, "pose");
+    assert_eq!(found.frame_errors, expected.frame_errors, "frame errors");
+    assert_eq!(found.driven, expected.driven, "driven motion");
+    assert_eq!(found.positions, expected.positions, "cloth positions");
+    assert_eq!(found.outer_evaluations, expected.outer_evaluations);
+    assert_eq!(found.abandoned, expected.abandoned);
+    let best = |r: &pb::FitResult| -> Vec<(u64, f64)> {
+        r.history
+            .iter()
+            .map(|h| (h.evaluation, h.best_value))
+            .collect()
+    };
+    assert_eq!(best(found), best(expected), "search history");
+}
+
+async fn client(port: u16) -> CoordinatorClient<Channel> {
+    let url = format!("http://127.0.0.1:{port}");
+    let started = Instant::now();
+    loop {
+        match CoordinatorClient::connect(url.clone()).await {
+            Ok(c) => {
+                return c
+                    .max_decoding_message_size(1 << 30)
+                    .max_encoding_message_size(1 << 30)
+            }
+            Err(e) if started.elapsed() > Duration::from_secs(30) => {
+                panic!("cannot reach the coordinator at {url}: {e}")
+            }
+            Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
+        }
+    }
+}
+
+async fn submit(port: u16) -> String {
+    client(port)
+        .await
+        .submit_job(pb::SubmitJobRequest {
+            scene: Some(scene().1.clone()),
+            options: Some(options()),
+            name: "fault test".into(),
+        })
+        .await
+        .expect("job accepted")
+        .into_inner()
+        .job_id
+}
+
+/// Polls the job until `done` holds for it (or a minute passes), reconnecting as needed.
+async fn wait_for(port: u16, id: &str, done: impl Fn(&pb::Job) -> bool) -> pb::Job {
+    let started = Instant::now();
+    loop {
+        let job = client(port)
+            .await
+            .get_job(pb::GetJobRequest {
+                job_id: id.to_string(),
+            })
+            .await
+            .map(tonic::Response::into_inner);
+        if let Ok(job) = job {
+            if done(&job) {
+                return job;
+            }
+            assert!(
+                !is_finished(job.state) || done(&job),
+                "job ended early: {job:?}"
+            );
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(180),
+            "job {id} did not get there in time"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+async fn finished_result(port: u16, id: &str) -> pb::FitResult {
+    let job = wait_for(port, id, |j| is_finished(j.state)).await;
+    assert_eq!(
+        job.state,
+        pb::JobState::Succeeded as i32,
+        "job failed: {}",
+        job.message
+    );
+    client(port)
+        .await
+        .get_result(pb::GetResultRequest {
+            job_id: id.to_string(),
+        })
+        .await
+        .expect("result")
+        .into_inner()
+        .fit
+        .expect("fit in result")
+}
+
+/// A coordinator and `workers` workers in `dir`.
+fn cluster(
+    dir: &Path,
+    workers: usize,
+    timeout_ms: u64,
+    deadline_s: f64,
+) -> (u16, Process, Vec<Process>) {
+    let port = free_port();
+    let coordinator = start(
+        &coordinator_args(port, &dir.join("data"), timeout_ms, deadline_s),
+        dir.join("coordinator.log"),
+    );
+    let workers = (0..workers)
+        .map(|k| start(&worker_args(port), dir.join(format!("worker-{k}.log"))))
+        .collect();
+    (port, coordinator, workers)
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+#[test]
+fn two_workers_give_the_local_result() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (port, _coordinator, _workers) =
+        cluster(dir.path(), 2, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
+    runtime().block_on(async {
+        let id = submit(port).await;
+        assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+}
+
+#[test]
+fn one_worker_gives_the_same_result_as_two() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (port, _coordinator, _workers) =
+        cluster(dir.path(), 1, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
+    runtime().block_on(async {
+        let id = submit(port).await;
+        assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+}
+
+#[test]
+fn a_killed_worker_loses_no_candidate() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (port, _coordinator, mut workers) =
+        cluster(dir.path(), 2, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
+    runtime().block_on(async {
+        let id = submit(port).await;
+        wait_for(port, &id, |j| j.evaluations >= 1).await;
+        workers.remove(0).kill();
+        assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+    let log = std::fs::read_to_string(dir.path().join("coordinator.log")).unwrap_or_default();
+    assert!(
+        log.contains("dropping worker"),
+        "the dead worker was never dropped:\n{log}"
+    );
+}
+
+#[test]
+fn a_hung_worker_misses_its_deadline_and_its_work_moves() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    // Heartbeats alone would not catch it for a minute: the deadline must.
+    let (port, _coordinator, workers) = cluster(dir.path(), 2, 60_000, 4.0);
+    runtime().block_on(async {
+        let id = submit(port).await;
+        wait_for(port, &id, |j| j.evaluations >= 1).await;
+        workers[0].signal("STOP");
+        assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+    let log = std::fs::read_to_string(dir.path().join("coordinator.log")).unwrap_or_default();
+    assert!(
+        log.contains("DeadlineExceeded"),
+        "no deadline expired:\n{log}"
+    );
+}
+
+#[test]
+fn a_restarted_coordinator_resumes_the_job_from_its_checkpoint() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (port, coordinator, _workers) =
+        cluster(dir.path(), 2, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
+    let rt = runtime();
+    let id = rt.block_on(async {
+        let id = submit(port).await;
+        wait_for(port, &id, |j| j.evaluations >= 2).await;
+        id
+    });
+    coordinator.kill();
+    let _restarted = start(
+        &coordinator_args(
+            port,
+            &dir.path().join("data"),
+            NORMAL_TIMEOUT_MS,
+            NORMAL_DEADLINE_S,
+        ),
+        dir.path().join("coordinator-restarted.log"),
+    );
+    rt.block_on(async {
+        assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+    let log =
+        std::fs::read_to_string(dir.path().join("coordinator-restarted.log")).unwrap_or_default();
+    assert!(
+        log.contains("trials answered from the checkpoint"),
+        "the restarted coordinator did not use the checkpoint:\n{log}"
+    );
+}
+
+#[test]
+fn workers_started_before_the_coordinator_join_it() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let port = free_port();
+    let _workers: Vec<Process> = (0..2)
+        .map(|k| {
+            start(
+                &worker_args(port),
+                dir.path().join(format!("worker-{k}.log")),
+            )
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(500));
+    let _coordinator = start(
+        &coordinator_args(
+            port,
+            &dir.path().join("data"),
+            NORMAL_TIMEOUT_MS,
+            NORMAL_DEADLINE_S,
+        ),
+        dir.path().join("coordinator.log"),
+    );
+    runtime().block_on(async {
+        let id = submit(port).await;
+        assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+}
