@@ -147,7 +147,15 @@ impl Dispatcher {
     /// Adds a worker reachable at `url`; returns its id.
     pub fn register(&self, url: &str, name: &str, threads: usize) -> Result<String, String> {
         let endpoint = Endpoint::from_shared(url.to_string())
-            .map_err(|e| format!("url {url:?} is not a usable address: {e}"))?
+            .map_err(|e| format!("url {url:?} is not a usable address: {e}"))?;
+        // The channel would accept any URI and only fail once a candidate is sent.
+        let uri = endpoint.uri();
+        if uri.scheme_str() != Some("http") || uri.host().is_none_or(str::is_empty) {
+            return Err(format!(
+                "url {url:?} is not an http:// address with a host (e.g. http://10.0.0.7:50061)"
+            ));
+        }
+        let endpoint = endpoint
             .connect_timeout(Duration::from_secs(5))
             .tcp_nodelay(true);
         let client = WorkerClient::new(endpoint.connect_lazy())

@@ -9,7 +9,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use clothfit_cloth::io::load_scene_from;
-use clothfit_cloth::scene::SceneData;
+use clothfit_cloth::scene::{SceneData, SceneError};
 use clothfit_proto::{self as pb, bundle_files, frames_of, required, scene_id, ConversionError};
 use tokio::sync::watch;
 use tonic::Status;
@@ -78,7 +78,29 @@ pub fn is_finished(state: i32) -> bool {
 pub fn decode_scene(bundle: &pb::SceneBundle) -> Result<SceneData, Status> {
     let files = bundle_files(bundle, Path::new("scene"))
         .map_err(|e| Status::invalid_argument(format!("scene.{e}")))?;
-    load_scene_from(&files).map_err(|e| Status::invalid_argument(e.to_string()))
+    load_scene_from(&files).map_err(|e| {
+        // A silhouette whose content is wrong is named by its field, as other bundle defects are.
+        let field = silhouette_of(&e).and_then(|(camera, frame)| {
+            bundle
+                .silhouettes
+                .iter()
+                .position(|s| s.camera == camera && s.frame == frame)
+        });
+        match field {
+            Some(k) => Status::invalid_argument(format!("scene.silhouettes[{k}].png: {e}")),
+            None => Status::invalid_argument(e.to_string()),
+        }
+    })
+}
+
+/// The camera and frame of the silhouette whose content `e` rejects, if any.
+fn silhouette_of(e: &SceneError) -> Option<(&str, u32)> {
+    match e {
+        SceneError::MaskDecode { camera, frame, .. }
+        | SceneError::MaskSize { camera, frame, .. } => Some((camera, *frame)),
+        SceneError::EmptyFirstMask { camera, .. } => Some((camera, 0)),
+        _ => None,
+    }
 }
 
 impl Jobs {
