@@ -157,6 +157,35 @@ pub enum BenchCommand {
     /// Time the fit on a synthetic lift-corner scene, with each saving on and off, and score
     /// it against the truth.
     Fit(BenchFitArgs),
+    /// Measure the distributed fit: evaluations per second with 1, 2, … in-process workers
+    /// behind a loopback coordinator, and the share of time lost to RPC and serialisation.
+    Service(BenchServiceArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchServiceArgs {
+    /// Worker counts to measure.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 2])]
+    pub workers: Vec<u32>,
+    /// Particles along each side of the cloth.
+    #[arg(long, default_value_t = 20)]
+    pub resolution: usize,
+    /// Frames of the clip.
+    #[arg(long, default_value_t = 10)]
+    pub frames: u32,
+    /// Fabric candidates per run (each a whole inner fit, none abandoned).
+    #[arg(long, default_value_t = 16)]
+    pub evaluations: u32,
+    /// Run the outer search in deterministic waves (as jobs do by default) instead of fully
+    /// asynchronously; waves leave workers idle at each wave's end.
+    #[arg(long)]
+    pub deterministic: bool,
+    /// Directory for the synthetic scene (default: a fresh one under the system's temp dir).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Also write the table as CSV here.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]

@@ -24,6 +24,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Fit(a) => commands::fit::run(a),
         Command::Bench(BenchCommand::Fit(a)) => commands::bench::run_fit(a),
+        Command::Bench(BenchCommand::Service(a)) => commands::bench_service::run(a),
         Command::Coordinator(a) => commands::service::run_coordinator(a),
         Command::Worker(a) => clothfit_worker::cli::run(a.clone()),
         Command::Submit(a) => commands::service::submit(a),

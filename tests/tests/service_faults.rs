@@ -23,6 +23,7 @@ fn options() -> pb::JobOptions {
         max_evaluations: Some(8),
         early_abandon: None,
         warm_start: None,
+        deterministic: None,
     }
 }
 

@@ -135,6 +135,7 @@ impl Worker for WorkerService {
                     .acquire_owned()
                     .await
                     .map_err(|_| Status::unavailable("the worker is shutting down"))?;
+                let started = std::time::Instant::now();
                 let outcome = tokio::task::spawn_blocking(move || {
                     let fit = fit_frames(
                         &scene.data.scene,
@@ -151,7 +152,9 @@ impl Worker for WorkerService {
                 .await
                 .unwrap_or_else(|e| TrialOutcome::failed(format!("the evaluation panicked: {e}")));
                 debug!(candidate = id, error = outcome.total_error, "evaluated");
-                Ok::<_, Status>(wire::candidate_result(id, &outcome))
+                let mut result = wire::candidate_result(id, &outcome);
+                result.seconds = started.elapsed().as_secs_f64();
+                Ok::<_, Status>(result)
             }
         });
         let results = futures::future::join_all(runs)

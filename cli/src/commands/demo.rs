@@ -107,7 +107,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             .map_err(|s| anyhow::anyhow!("fetching the result: {}", s.message()))
     })?;
     let out = args.out.join("result");
-    write_result(&out, Some(&scene), &result)?;
+    write_result(&out, Some(&scene), &result, args.workers)?;
     println!("result written to {}", out.display());
     Ok(())
 }

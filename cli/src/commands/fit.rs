@@ -1,79 +1,83 @@
 //! `clothfit fit`: the two-layer fit on this machine, written as a result directory.
 
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::time::Duration;
 
-use anyhow::{Context, Result};
-use clothfit_cloth::io::{load_scene, read_obj, read_truth_driven, read_truth_fabric};
-use clothfit_cloth::scene::{CameraUse, InitialPose, RunResult, SceneData};
-use clothfit_coordinator::fit::{fit_local, FitConfig, FitOutcome, InnerConfig};
-use indicatif::{ProgressBar, ProgressStyle};
+use anyhow::{bail, Context, Result};
+use clothfit_cloth::io::{read_obj, read_truth_driven, read_truth_fabric};
+use clothfit_cloth::scene::{CameraUse, RunResult, SceneData};
+use clothfit_coordinator::fit::FitOutcome;
+use clothfit_proto as pb;
 use tracing::{info, warn};
 
 use crate::accuracy::{driven_errors, mean, percent_error, vertex_error};
-use crate::args::FitArgs;
+use crate::args::{ConnectArgs, FitArgs};
+use crate::commands::service::{
+    connect, job_request, runtime, watch_job, write_result, LocalCluster,
+};
 use crate::output::mesh_path;
 use crate::plots::{error_per_frame, line_plot, Series};
 use crate::run_writer::{print_summary, write_run, RunFrames};
 
+/// Fits the scene with an embedded coordinator and `--threads` in-process workers: the same
+/// code path as a distributed fit, over loopback.
 pub fn run(args: &FitArgs) -> Result<()> {
-    let mut data = load_scene(&args.scene)?;
-    if args.estimate_pose {
-        data.scene.initial = InitialPose::Estimate;
-    }
-    let defaults = FitConfig::default();
-    let config = FitConfig {
-        threads: args.threads as usize,
-        frames: args.frames,
-        early_abandon: !args.no_early_abandon,
-        inner: InnerConfig {
-            warm_start: !args.no_warm_start,
-            ..defaults.inner
+    let request = job_request(
+        &args.scene,
+        "fit",
+        args.estimate_pose,
+        pb::JobOptions {
+            frames: args.frames,
+            max_evaluations: Some(
+                u32::try_from(args.max_evaluations).context("--max-evaluations is too large")?,
+            ),
+            early_abandon: Some(!args.no_early_abandon),
+            warm_start: Some(!args.no_warm_start),
+            deterministic: None,
         },
-        outer: clothfit_coordinator::apps::AppsConfig {
-            max_evaluations: Some(args.max_evaluations),
-            ..defaults.outer
-        },
-    };
-    let cancel = Arc::new(AtomicBool::new(false));
-    {
-        let cancel = Arc::clone(&cancel);
-        // A second handler cannot be installed in one process; the fit still runs without it.
-        if let Err(e) = ctrlc::set_handler(move || cancel.store(true, Ordering::Relaxed)) {
-            warn!("Ctrl-C will not stop the fit cleanly: {e}");
+    )?;
+    let result = runtime()?.block_on(async {
+        let cluster = LocalCluster::start(args.threads as usize).await?;
+        let result = fit_on(&cluster.connect_args(), request).await;
+        cluster.shutdown().await;
+        result
+    })?;
+    write_result(&args.out, Some(&args.scene), &result, args.threads)
+}
+
+/// Submits `request`, follows it (Ctrl-C cancels it and keeps its best result) and fetches
+/// its result.
+pub async fn fit_on(
+    connect_args: &ConnectArgs,
+    request: pb::SubmitJobRequest,
+) -> Result<pb::JobResult> {
+    let mut client = connect(connect_args).await?;
+    let id = client
+        .submit_job(request)
+        .await
+        .map_err(|s| anyhow::anyhow!("submitting: {}", s.message()))?
+        .into_inner()
+        .job_id;
+    let watch = watch_job(connect_args, &id);
+    tokio::pin!(watch);
+    let job = tokio::select! {
+        job = &mut watch => job?,
+        _ = tokio::signal::ctrl_c() => {
+            warn!("cancelled: writing the best result found so far");
+            client
+                .cancel_job(pb::CancelJobRequest { job_id: id.clone() })
+                .await
+                .map_err(|s| anyhow::anyhow!("cancelling: {}", s.message()))?;
+            watch.await?
         }
-    }
-    let bar = ProgressBar::new(args.max_evaluations);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} fabric candidates, best {msg} (ETA {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.enable_steady_tick(Duration::from_millis(500));
-    let progress = {
-        let bar = bar.clone();
-        move |p: &clothfit_coordinator::apps::Progress| {
-            bar.set_position(p.evaluations);
-            if let Some(best) = p.best_value {
-                bar.set_message(format!("{best:.4}"));
-            }
-        }
     };
-    let outcome = fit_local(&data, &config, progress, Arc::clone(&cancel)).context("fitting")?;
-    bar.finish_and_clear();
-    if outcome.cancelled {
-        warn!("cancelled: writing the best result found so far");
+    if job.state == pb::JobState::Failed as i32 {
+        bail!("the fit failed: {}", job.message);
     }
-    report(
-        &args.out,
-        Some(&args.scene),
-        &data,
-        &outcome,
-        config.threads as u32,
-    )
+    client
+        .get_result(pb::GetResultRequest { job_id: id.clone() })
+        .await
+        .map(tonic::Response::into_inner)
+        .map_err(|s| anyhow::anyhow!("fetching the result: {}", s.message()))
 }
 
 /// Writes a fit's result directory and prints its summary, with the accuracy against the

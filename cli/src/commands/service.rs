@@ -8,10 +8,11 @@ use anyhow::{bail, Context, Result};
 use clothfit_cloth::scene::InitialPose;
 use clothfit_coordinator::service::{
     decode_scene, fit_outcome, is_finished, state_name, CoordinatorOptions, CoordinatorService,
-    DispatchConfig,
+    DispatchConfig, Dispatcher,
 };
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::{self as pb, bundle_from_dir};
+use clothfit_worker::{serve, WorkerOptions, WorkerService};
 use indicatif::{ProgressBar, ProgressStyle};
 use tonic::transport::Channel;
 use tracing::warn;
@@ -106,6 +107,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             max_evaluations: args.max_evaluations,
             early_abandon: args.no_early_abandon.then_some(false),
             warm_start: None,
+            deterministic: None,
         },
     )?;
     runtime()?.block_on(async {
@@ -264,11 +266,17 @@ pub fn result(args: &ResultArgs) -> Result<()> {
             .map(tonic::Response::into_inner)
             .map_err(status)
     })?;
-    write_result(&args.out, args.scene.as_deref(), &result)
+    write_result(&args.out, args.scene.as_deref(), &result, 0)
 }
 
-/// Writes a job's result as `clothfit fit` writes its own.
-pub fn write_result(out: &Path, scene_dir: Option<&Path>, result: &pb::JobResult) -> Result<()> {
+/// Writes a job's result as `clothfit fit` writes its own; `workers` is recorded in
+/// `result.json` (0 when unknown).
+pub fn write_result(
+    out: &Path,
+    scene_dir: Option<&Path>,
+    result: &pb::JobResult,
+    workers: u32,
+) -> Result<()> {
     let Some(bundle) = &result.scene else {
         bail!("the coordinator sent a result without its scene");
     };
@@ -281,5 +289,82 @@ pub fn write_result(out: &Path, scene_dir: Option<&Path>, result: &pb::JobResult
     if outcome.cancelled {
         warn!("the job was cancelled: this is the best result found until then");
     }
-    crate::commands::fit::report(out, scene_dir, &data, &outcome, 0)
+    crate::commands::fit::report(out, scene_dir, &data, &outcome, workers)
+}
+
+/// A coordinator (in-memory store) and workers in this process, on loopback ports.
+pub struct LocalCluster {
+    url: String,
+    pool: Dispatcher,
+    stop: tokio::sync::watch::Sender<bool>,
+    servers: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl LocalCluster {
+    /// Starts a coordinator and `workers` one-thread workers registered with it.
+    pub async fn start(workers: usize) -> Result<LocalCluster> {
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        let until_stopped = move || {
+            let mut stopped = stopped.clone();
+            async move {
+                let _ = stopped.wait_for(|s| *s).await;
+            }
+        };
+        let service = CoordinatorService::start(&CoordinatorOptions {
+            data: None,
+            dispatch: DispatchConfig::default(),
+        })
+        .context("starting the coordinator")?;
+        let pool = service.pool().clone();
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+        let url = format!("http://{}", listener.local_addr()?);
+        let mut servers = vec![tokio::spawn({
+            let stop = until_stopped();
+            async move {
+                if let Err(e) = service.serve(listener, stop).await {
+                    warn!("the coordinator stopped: {e}");
+                }
+            }
+        })];
+        for _ in 0..workers.max(1) {
+            let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+            let advertise = format!("http://{}", listener.local_addr()?);
+            let worker = WorkerService::new(WorkerOptions {
+                threads: 1,
+                ..WorkerOptions::default()
+            });
+            let (coordinator, stop) = (url.clone(), until_stopped());
+            servers.push(tokio::spawn(async move {
+                if let Err(e) = serve(worker, listener, Some((coordinator, advertise)), stop).await
+                {
+                    warn!("a worker stopped: {e}");
+                }
+            }));
+        }
+        Ok(LocalCluster {
+            url,
+            pool,
+            stop,
+            servers,
+        })
+    }
+
+    /// The coordinator's worker pool.
+    pub fn pool(&self) -> &Dispatcher {
+        &self.pool
+    }
+
+    pub fn connect_args(&self) -> ConnectArgs {
+        ConnectArgs {
+            coordinator: self.url.clone(),
+        }
+    }
+
+    /// Stops the servers and waits for them.
+    pub async fn shutdown(self) {
+        let _ = self.stop.send(true);
+        for s in self.servers {
+            let _ = s.await;
+        }
+    }
 }

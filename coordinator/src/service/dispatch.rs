@@ -63,8 +63,21 @@ struct WorkerEntry {
     last_seen: Instant,
 }
 
+/// Totals over every candidate a worker answered, for overhead accounting.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DispatchStats {
+    pub answered: u64,
+    /// Σ time from sending a candidate to its answer, s.
+    pub round_trip_s: f64,
+    /// Σ time the workers say they spent evaluating, s.
+    pub worker_s: f64,
+    /// Candidates sent again: moved off a failed worker, or after the worker reloaded a scene.
+    pub resent: u64,
+}
+
 #[derive(Default)]
 struct State {
+    stats: DispatchStats,
     workers: BTreeMap<String, WorkerEntry>,
     queues: BTreeMap<String, VecDeque<Ticket>>,
     /// The job served last, for round-robin.
@@ -171,7 +184,7 @@ impl Dispatcher {
             .map(|(id, _)| id.clone())
             .collect();
         for old in stale {
-            remove_worker(&mut state, &old, "it registered again");
+            remove_worker(&mut state, &old, None, "it registered again");
         }
         info!(worker = %id, %url, %name, threads, "worker registered");
         state.workers.insert(
@@ -199,6 +212,10 @@ impl Dispatcher {
             }
             None => false,
         }
+    }
+
+    pub fn stats(&self) -> DispatchStats {
+        self.lock().stats
     }
 
     pub fn workers(&self) -> Vec<WorkerInfo> {
@@ -267,7 +284,7 @@ impl Dispatcher {
             return;
         }
         for id in silent {
-            remove_worker(&mut state, &id, "it missed its heartbeats");
+            remove_worker(&mut state, &id, None, "it missed its heartbeats");
         }
         self.pump(&mut state);
     }
@@ -316,6 +333,7 @@ impl Dispatcher {
         load: Option<Arc<pb::SceneBundle>>,
     ) {
         let deadline = self.config.eval_deadline;
+        let sent = Instant::now();
         let outcome = async {
             if let Some(scene) = load {
                 let mut call = tonic::Request::new(pb::LoadSceneRequest {
@@ -338,11 +356,19 @@ impl Dispatcher {
             call.set_timeout(deadline);
             client.evaluate(call).await.map(tonic::Response::into_inner)
         };
+        // The client enforces the deadline it sends (tonic answers `Cancelled`); the timer is
+        // the backstop for a call stuck before it is sent.
+        let missed = || {
+            tonic::Status::deadline_exceeded(format!("no answer within the {deadline:?} deadline"))
+        };
         let outcome = match tokio::time::timeout(deadline + Duration::from_secs(1), outcome).await {
+            Ok(Err(status))
+                if status.code() == Code::Cancelled && status.message().contains("Timeout") =>
+            {
+                Err(missed())
+            }
             Ok(r) => r,
-            Err(_) => Err(tonic::Status::deadline_exceeded(
-                "no answer within the deadline",
-            )),
+            Err(_) => Err(missed()),
         };
 
         let mut state = self.lock();
@@ -356,14 +382,16 @@ impl Dispatcher {
         match outcome {
             Ok(response) => match response.results.as_slice() {
                 [result] if result.id == expected => {
+                    state.stats.answered += 1;
+                    state.stats.round_trip_s += sent.elapsed().as_secs_f64();
+                    state.stats.worker_s += result.seconds;
                     let _ = ticket.reply.send(result.clone());
                 }
                 other => {
                     let ids: Vec<u64> = other.iter().map(|r| r.id).collect();
                     let reason =
                         format!("it answered candidates {ids:?} when sent candidate {expected}");
-                    requeue(&mut state, ticket);
-                    remove_worker(&mut state, &worker, &reason);
+                    remove_worker(&mut state, &worker, Some(ticket), &reason);
                 }
             },
             Err(status) if status.code() == Code::FailedPrecondition => {
@@ -374,8 +402,7 @@ impl Dispatcher {
             }
             Err(status) => {
                 let reason = format!("{}: {}", code_name(status.code()), status.message());
-                requeue(&mut state, ticket);
-                remove_worker(&mut state, &worker, &reason);
+                remove_worker(&mut state, &worker, Some(ticket), &reason);
             }
         }
         self.pump(&mut state);
@@ -421,6 +448,7 @@ fn next_ticket(state: &mut State) -> Option<Ticket> {
 /// Puts a candidate back at the front of its job's queue.
 fn requeue(state: &mut State, mut ticket: Ticket) {
     ticket.attempts += 1;
+    state.stats.resent += 1;
     if ticket.attempts.is_multiple_of(5) {
         warn!(
             job = %ticket.job,
@@ -436,14 +464,19 @@ fn requeue(state: &mut State, mut ticket: Ticket) {
         .push_front(ticket);
 }
 
-/// Drops a worker, putting its running candidates back in their queues.
-fn remove_worker(state: &mut State, id: &str, reason: &str) {
+/// Drops a worker, putting its running candidates (and `failed`, the one it just failed, out
+/// of its running set already) back in their queues.
+fn remove_worker(state: &mut State, id: &str, failed: Option<Ticket>, reason: &str) {
     let Some(worker) = state.workers.remove(id) else {
         return;
     };
-    warn!(worker = %id, url = %worker.url, moved = worker.running.len(), "dropping worker: {reason}");
+    let moved = worker.running.len() + usize::from(failed.is_some());
+    warn!(worker = %id, url = %worker.url, moved, "dropping worker: {reason}");
     for (_, (ticket, abort)) in worker.running {
         abort.abort();
+        requeue(state, ticket);
+    }
+    if let Some(ticket) = failed {
         requeue(state, ticket);
     }
 }

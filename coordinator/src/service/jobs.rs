@@ -450,6 +450,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(w) = o.warm_start {
         config.inner.warm_start = w;
     }
+    if let Some(d) = o.deterministic {
+        config.outer.deterministic = d;
+    }
     config
 }
 

@@ -8,7 +8,7 @@ mod server;
 mod store;
 pub mod wire;
 
-pub use dispatch::{DispatchConfig, Dispatcher, WorkerInfo};
+pub use dispatch::{DispatchConfig, DispatchStats, Dispatcher, WorkerInfo};
 pub use jobs::{decode_scene, fit_config, fit_outcome, fit_result, is_finished, state_name, Jobs};
 pub use server::{CoordinatorOptions, CoordinatorService, StartError};
 pub use store::{Store, StoreError};

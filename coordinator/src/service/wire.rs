@@ -104,6 +104,7 @@ pub fn candidate_result(id: u64, o: &TrialOutcome) -> pb::CandidateResult {
         simulations: o.evaluations,
         abandoned_at: o.abandoned_at.unwrap_or(0),
         failure: o.failure.clone().unwrap_or_default(),
+        seconds: 0.0,
     }
 }
 
