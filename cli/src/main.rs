@@ -18,7 +18,13 @@ use args::{BenchCommand, Cli, Command, LogFormat};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_logging(cli.log_format);
+    // Commands that run the service inside this process keep its routine messages out of
+    // the way of their own output.
+    let embedded = matches!(
+        cli.command,
+        Command::Fit(_) | Command::Bench(BenchCommand::Service(_))
+    );
+    init_logging(cli.log_format, embedded);
     let outcome = match &cli.command {
         Command::Synth(a) => commands::synth::run(a),
         Command::Simulate(a) => commands::simulate::run(a),
@@ -43,8 +49,13 @@ fn main() -> ExitCode {
     }
 }
 
-fn init_logging(format: LogFormat) {
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+fn init_logging(format: LogFormat, embedded_service: bool) {
+    let default = if embedded_service {
+        "info,clothfit_worker=warn,clothfit_coordinator::service=warn"
+    } else {
+        "info"
+    };
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
     let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr);

@@ -507,7 +507,7 @@ fn progress_and_history_report_a_non_increasing_best() {
     let problem = Problem::new(vec![Variable::linear(-2.0, 2.0); 3]).expect("valid");
     let mut apps = Apps::new(problem, tolerance(1e-3))
         .expect("valid")
-        .with_progress(move |p| sink.lock().expect("unpoisoned").push(*p));
+        .with_progress(move |p| sink.lock().expect("unpoisoned").push(p.clone()));
     let evaluator = LocalEvaluator::new(2, rosenbrock).expect("pool starts");
     let result = block_on(apps.run(&evaluator)).expect("finite");
     let reports = reports.lock().expect("unpoisoned");

@@ -9,6 +9,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
+pub use nix::sys::signal::Signal;
+use nix::unistd::Pid;
+
 use crate::clothfit_bin;
 
 /// One running process.
@@ -54,14 +57,10 @@ impl Process {
         self.child.id()
     }
 
-    /// Sends a signal by name (`STOP`, `CONT`, `KILL`, `TERM`).
-    pub fn signal(&self, name: &str) {
-        let status = Command::new("kill")
-            .arg(format!("-{name}"))
-            .arg(self.pid().to_string())
-            .status()
-            .expect("kill runs");
-        assert!(status.success(), "kill -{name} {} failed", self.pid());
+    /// Sends a signal (`Signal::SIGSTOP`, …).
+    pub fn signal(&self, signal: Signal) {
+        let pid = Pid::from_raw(i32::try_from(self.pid()).expect("pid fits"));
+        nix::sys::signal::kill(pid, signal).expect("signal sent");
     }
 
     /// Kills the process at once (SIGKILL) and reaps it.
@@ -73,7 +72,7 @@ impl Process {
 
 impl Drop for Process {
     fn drop(&mut self) {
-        // A stopped process must be continued to die of SIGTERM; SIGKILL needs neither.
+        // SIGKILL ends a stopped process too.
         let _ = self.child.kill();
         let _ = self.child.wait();
     }

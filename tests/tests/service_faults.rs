@@ -11,7 +11,7 @@ use clothfit_coordinator::service::{decode_scene, fit_config, fit_result, is_fin
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::{self as pb, bundle_from_dir};
 use clothfit_tests::clothfit;
-use clothfit_tests::cluster::{coordinator_args, free_port, start, worker_args, Process};
+use clothfit_tests::cluster::{coordinator_args, free_port, start, worker_args, Process, Signal};
 use tonic::transport::Channel;
 
 const NORMAL_TIMEOUT_MS: u64 = 1500;
@@ -149,7 +149,7 @@ async fn finished_result(port: u16, id: &str) -> pb::FitResult {
         "job failed: {}",
         job.message
     );
-    client(port)
+    let fit = client(port)
         .await
         .get_result(pb::GetResultRequest {
             job_id: id.to_string(),
@@ -158,7 +158,12 @@ async fn finished_result(port: u16, id: &str) -> pb::FitResult {
         .expect("result")
         .into_inner()
         .fit
-        .expect("fit in result")
+        .expect("fit in result");
+    assert_eq!(
+        job.best_fabric, fit.fabric,
+        "the job reports its best fabric"
+    );
+    fit
 }
 
 /// A coordinator and `workers` workers in `dir`.
@@ -235,7 +240,7 @@ fn a_hung_worker_misses_its_deadline_and_its_work_moves() {
     runtime().block_on(async {
         let id = submit(port).await;
         wait_for(port, &id, |j| j.evaluations >= 1).await;
-        workers[0].signal("STOP");
+        workers[0].signal(Signal::SIGSTOP);
         assert_same_fit(&finished_result(port, &id).await, reference());
     });
     let log = std::fs::read_to_string(dir.path().join("coordinator.log")).unwrap_or_default();

@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 /// A snapshot of the search, sent after every finished evaluation.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Progress {
     /// Evaluations finished so far.
     pub evaluations: u64,
@@ -11,6 +11,8 @@ pub struct Progress {
     pub cache_hits: u64,
     /// Best finite value so far, if any.
     pub best_value: Option<f64>,
+    /// Where it was found (unscaled variables), when there is one.
+    pub best_x: Option<Vec<f64>>,
     /// The largest step; the search ends when it falls below the step tolerance.
     pub max_step: f64,
     /// Time since the search started.

@@ -228,6 +228,10 @@ impl<'a, E: Evaluator> Search<'a, E> {
             evaluations: self.finished,
             cache_hits: self.conveyor.cache_hits + self.conveyor.merged,
             best_value: self.gss.best_value(),
+            best_x: self
+                .gss
+                .best_value()
+                .map(|_| self.scaling.to_unscaled(self.gss.best_point())),
             max_step: self.gss.max_step(),
             elapsed: self.started.elapsed(),
         };

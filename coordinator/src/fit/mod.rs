@@ -12,4 +12,4 @@ pub use fit_config::{FitConfig, InnerConfig};
 pub use inner_fit::{fit_frames, replay, InnerFit};
 pub use pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 pub use trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
-pub use two_layer::{fit, fit_local, FitError, FitOutcome};
+pub use two_layer::{fabric_at, fit, fit_local, FitError, FitOutcome};

@@ -133,13 +133,7 @@ async fn fit_async(
             v.with_start(scene.fabric.get(f.param).clamp(f.min, f.max))
         })
         .collect();
-    let fabric_at = |x: &[f64]| {
-        let mut fabric = scene.fabric;
-        for (f, v) in free.iter().zip(x) {
-            fabric.set(f.param, *v);
-        }
-        fabric
-    };
+    let fabric_at = |x: &[f64]| fabric_at(scene, x);
 
     if variables.is_empty() {
         let outcome = runner
@@ -224,6 +218,15 @@ async fn fit_async(
         wall: started.elapsed(),
         cancelled: cancel.load(Ordering::Relaxed),
     })
+}
+
+/// The scene's fabric with its free parameters set to `x` (in the order of `scene.free`).
+pub fn fabric_at(scene: &Scene, x: &[f64]) -> Fabric {
+    let mut fabric = scene.fabric;
+    for (f, v) in scene.free.iter().zip(x) {
+        fabric.set(f.param, *v);
+    }
+    fabric
 }
 
 /// The best trial's inner fit with its cloth positions, replayed from its driven motion.

@@ -15,7 +15,7 @@ use tokio::sync::watch;
 use tonic::Status;
 use tracing::{error, info, warn};
 
-use crate::fit::{fit, FitConfig, FitOutcome};
+use crate::fit::{fabric_at, fit, FitConfig, FitOutcome};
 
 use super::dispatch::Dispatcher;
 use super::remote_trials::RemoteTrials;
@@ -249,10 +249,16 @@ impl Jobs {
         let progress = {
             let (updates, stored, store) =
                 (updates.clone(), stored.clone(), Arc::clone(&self.store));
+            let scene = data.scene.clone();
             move |p: &crate::apps::Progress| {
+                let best_fabric = p
+                    .best_x
+                    .as_ref()
+                    .map(|x| pb::Fabric::from(&fabric_at(&scene, x)));
                 let job = pb::Job {
                     evaluations: p.evaluations,
                     best_error: p.best_value,
+                    best_fabric,
                     updated_unix_ms: now_ms(),
                     elapsed_s: base.elapsed_s + started.elapsed().as_secs_f64(),
                     ..running.clone()
