@@ -334,11 +334,21 @@ fn the_cache_never_evaluates_a_point_twice() {
         let evaluator = LocalEvaluator::new(3, objective.clone()).expect("pool starts");
         let result = solve(variables.clone(), config, &evaluator);
         let points = calls.lock().expect("unpoisoned").clone();
-        assert_eq!(
-            points.len() as u64,
-            result.evaluations,
-            "evaluations must count calls"
-        );
+        let calls_made = points.len() as u64;
+        if deterministic {
+            assert_eq!(
+                calls_made, result.evaluations,
+                "evaluations must count calls"
+            );
+        } else {
+            // The asynchronous search stops with evaluations in flight: a pool thread may
+            // have started one (and logged it) that the result no longer counts.
+            assert!(
+                (result.evaluations..=result.evaluations + 3).contains(&calls_made),
+                "{calls_made} calls for {} evaluations",
+                result.evaluations
+            );
+        }
         assert!(
             result.cache_hits > 0,
             "compass search revisits points; the cache should answer them"

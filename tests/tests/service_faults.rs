@@ -3,7 +3,7 @@
 
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
 use clothfit_coordinator::fit::fit_local;
@@ -15,6 +15,13 @@ use clothfit_tests::cluster::{coordinator_args, free_port, start, worker_args, P
 use tonic::transport::Channel;
 
 const NORMAL_TIMEOUT_MS: u64 = 1500;
+
+/// One cluster at a time: the timeouts assume the processes are not starved of the 2 cores.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
+}
 const NORMAL_DEADLINE_S: f64 = 120.0;
 
 fn options() -> pb::JobOptions {
@@ -194,6 +201,7 @@ fn runtime() -> tokio::runtime::Runtime {
 
 #[test]
 fn two_workers_give_the_local_result() {
+    let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let (port, _coordinator, _workers) =
         cluster(dir.path(), 2, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
@@ -205,6 +213,7 @@ fn two_workers_give_the_local_result() {
 
 #[test]
 fn one_worker_gives_the_same_result_as_two() {
+    let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let (port, _coordinator, _workers) =
         cluster(dir.path(), 1, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
@@ -216,6 +225,7 @@ fn one_worker_gives_the_same_result_as_two() {
 
 #[test]
 fn a_killed_worker_loses_no_candidate() {
+    let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let (port, _coordinator, mut workers) =
         cluster(dir.path(), 2, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
@@ -234,9 +244,10 @@ fn a_killed_worker_loses_no_candidate() {
 
 #[test]
 fn a_hung_worker_misses_its_deadline_and_its_work_moves() {
+    let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     // Heartbeats alone would not catch it for a minute: the deadline must.
-    let (port, _coordinator, workers) = cluster(dir.path(), 2, 60_000, 4.0);
+    let (port, _coordinator, workers) = cluster(dir.path(), 2, 60_000, 8.0);
     runtime().block_on(async {
         let id = submit(port).await;
         wait_for(port, &id, |j| j.evaluations >= 1).await;
@@ -252,6 +263,7 @@ fn a_hung_worker_misses_its_deadline_and_its_work_moves() {
 
 #[test]
 fn a_restarted_coordinator_resumes_the_job_from_its_checkpoint() {
+    let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let (port, coordinator, _workers) =
         cluster(dir.path(), 2, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
@@ -284,6 +296,7 @@ fn a_restarted_coordinator_resumes_the_job_from_its_checkpoint() {
 
 #[test]
 fn workers_started_before_the_coordinator_join_it() {
+    let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let port = free_port();
     let _workers: Vec<Process> = (0..2)

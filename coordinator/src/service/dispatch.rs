@@ -415,32 +415,28 @@ fn code_name(code: Code) -> String {
 
 /// The next candidate, round-robin over the jobs that have one queued.
 fn next_ticket(state: &mut State) -> Option<Ticket> {
+    use std::ops::Bound::{Excluded, Unbounded};
     loop {
-        let job = {
-            let after = state.last_job.clone();
-            let mut jobs = state.queues.keys();
-            let next = match &after {
-                Some(last) => state
-                    .queues
-                    .range::<String, _>((
-                        std::ops::Bound::Excluded(last.clone()),
-                        std::ops::Bound::Unbounded,
-                    ))
-                    .next()
-                    .map(|(k, _)| k.clone()),
-                None => None,
-            };
-            next.or_else(|| jobs.next().cloned())?
+        // The first job after the last one served, wrapping around.
+        let after = match &state.last_job {
+            Some(last) => state
+                .queues
+                .range::<String, _>((Excluded(last), Unbounded))
+                .next(),
+            None => None,
         };
+        let job = after.or_else(|| state.queues.iter().next())?.0.clone();
         let queue = state.queues.get_mut(&job)?;
         let ticket = queue.pop_front();
         if queue.is_empty() {
             state.queues.remove(&job);
         }
-        state.last_job = Some(job);
         match ticket {
-            Some(t) if !t.reply.is_closed() => return Some(t),
-            _ => continue, // Nobody waits for it any more.
+            Some(t) if !t.reply.is_closed() => {
+                state.last_job = Some(job);
+                return Some(t);
+            }
+            _ => continue, // Nobody waits for it any more: the same job tries again.
         }
     }
 }
@@ -478,5 +474,62 @@ fn remove_worker(state: &mut State, id: &str, failed: Option<Ticket>, reason: &s
     }
     if let Some(ticket) = failed {
         requeue(state, ticket);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ticket(id: u64, job: &str) -> (Ticket, oneshot::Receiver<pb::CandidateResult>) {
+        let (reply, receiver) = oneshot::channel();
+        let ticket = Ticket {
+            id,
+            job: job.to_string(),
+            request: Arc::new(pb::EvaluateRequest::default()),
+            reply,
+            attempts: 0,
+        };
+        (ticket, receiver)
+    }
+
+    #[test]
+    fn jobs_take_turns_and_withdrawn_candidates_are_skipped() {
+        let mut state = State::default();
+        let mut waiting = Vec::new();
+        for (id, job) in [(1, "a"), (2, "a"), (3, "a"), (4, "b"), (5, "c"), (6, "c")] {
+            let (t, r) = ticket(id, job);
+            state
+                .queues
+                .entry(job.to_string())
+                .or_default()
+                .push_back(t);
+            waiting.push((id, r));
+        }
+        // Nobody waits for candidate 5 any more.
+        waiting.retain(|(id, _)| *id != 5);
+        let order: Vec<u64> = std::iter::from_fn(|| next_ticket(&mut state))
+            .map(|t| t.id)
+            .collect();
+        assert_eq!(order, [1, 4, 6, 2, 3]);
+        assert!(state.queues.is_empty());
+    }
+
+    #[test]
+    fn a_requeued_candidate_goes_first_in_its_job() {
+        let mut state = State::default();
+        let (first, _r1) = ticket(1, "a");
+        let (second, _r2) = ticket(2, "a");
+        state
+            .queues
+            .entry("a".into())
+            .or_default()
+            .push_back(second);
+        requeue(&mut state, first);
+        assert_eq!(
+            next_ticket(&mut state).map(|t| (t.id, t.attempts)),
+            Some((1, 1))
+        );
+        assert_eq!(state.stats.resent, 1);
     }
 }
