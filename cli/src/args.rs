@@ -252,6 +252,10 @@ pub struct SynthArgs {
     /// Image size as WIDTH,HEIGHT.
     #[arg(long, default_value = "640,480", value_parser = parse_size)]
     pub size: (u32, u32),
+    /// Skip the textured colour frames (images/<camera>/<frame>.png); they take most of the
+    /// time and disk, and the fit reads only the masks.
+    #[arg(long)]
+    pub no_images: bool,
 }
 
 #[derive(Debug, Args)]
@@ -330,6 +334,19 @@ mod tests {
             (20, 100, 1, (640, 480))
         );
         assert_eq!(s.preset, Preset::LiftCorner);
+        assert!(!s.no_images);
+    }
+
+    #[test]
+    fn synth_images_can_be_skipped() {
+        let Command::Synth(s) = parse(&["synth", "--out", "d", "--no-images"])
+            .unwrap()
+            .command
+        else {
+            panic!("not synth")
+        };
+        assert!(s.no_images);
+        assert!(parse(&["synth", "--out", "d", "--no-images=yes"]).is_err());
     }
 
     #[test]

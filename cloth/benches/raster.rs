@@ -1,4 +1,5 @@
-//! Silhouette cost per camera view: project + rasterise, XOR/IoU against an observation, and both.
+//! Silhouette cost per camera view: project + rasterise, XOR/IoU against an observation, and both;
+//! and the cost of one textured, shaded colour view of the same cloth (`textured_per_view`).
 //!
 //! A 20 × 20-particle, 1 m cloth, lifted and folded, seen by a distorted 640 × 480 camera from
 //! about 2.5 m, so the silhouette covers a realistic part of the image.
@@ -9,7 +10,7 @@ use std::hint::black_box;
 use clothfit_cloth::camera::Camera;
 use clothfit_cloth::math::{Mat3, Real, Vec3};
 use clothfit_cloth::model::{ClothGrid, Pose};
-use clothfit_cloth::raster::{ObservedMask, SilhouetteRenderer};
+use clothfit_cloth::raster::{ObservedMask, SilhouetteRenderer, TexturedParams, TexturedRenderer};
 use criterion::{criterion_group, criterion_main, Criterion};
 
 /// Cloth positions with a lifted corner and a fold; `phase` shifts the shape slightly.
@@ -109,5 +110,44 @@ fn bench_raster(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_raster);
+fn bench_textured(c: &mut Criterion) {
+    let grid = ClothGrid::new(20, 20, 1.0, 1.0);
+    let triangles = grid.triangles();
+    let uvs: Vec<_> = (0..grid.len()).map(|i| grid.uv(i)).collect();
+    let cam = camera();
+    let positions = folded_cloth(&grid, 0.0);
+    let mut renderer = TexturedRenderer::new(TexturedParams::default());
+    renderer.render(&cam, &positions, &uvs, &triangles);
+    let expected_box = renderer.bbox();
+    let expected_area = renderer.coverage().count_ones();
+    println!(
+        "textured view: {expected_area} cloth px in a {}×{} box",
+        expected_box.width(),
+        expected_box.height()
+    );
+    assert!(expected_area > 20_000, "cloth unexpectedly small");
+    let probe = (
+        expected_box.x0 + expected_box.width() / 2,
+        expected_box.y0 + expected_box.height() / 2,
+    );
+    let expected_probe = *renderer.image().get_pixel(probe.0, probe.1);
+
+    let mut group = c.benchmark_group("textured_per_view");
+    group.bench_function("render_640x480_20x20", |b| {
+        b.iter(|| {
+            let image = renderer.render(
+                &cam,
+                black_box(&positions),
+                black_box(&uvs),
+                black_box(&triangles),
+            );
+            // Cheap checks that the work happened: the same pixel in the middle of the cloth.
+            assert_eq!(*image.get_pixel(probe.0, probe.1), expected_probe);
+            assert_eq!(renderer.bbox(), expected_box);
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_raster, bench_textured);
 criterion_main!(benches);

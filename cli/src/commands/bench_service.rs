@@ -26,6 +26,8 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
         frames: args.frames,
         seed: 1,
         size: (640, 480),
+        // Only the fit runs on this scene, and it reads masks, not colour frames.
+        no_images: true,
     })?;
     // Every candidate runs the whole clip, so runs differ only in how the work is spread.
     let request = job_request(

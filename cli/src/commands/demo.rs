@@ -27,6 +27,8 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         frames: args.frames,
         seed: 1,
         size: (640, 480),
+        // Only the fit runs on this scene, and it reads masks, not colour frames.
+        no_images: true,
     })?;
     // A store left by an earlier demo would resume its jobs: start clean.
     let store = args.out.join("coordinator");

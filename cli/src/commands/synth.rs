@@ -4,10 +4,12 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use clothfit_cloth::io::{
-    load_scene, mask_path, write_mask_png, write_obj, write_scene, write_truth_driven,
-    write_truth_fabric, SCENE_FILE,
+    image_path, load_scene, mask_path, write_colour_png, write_mask_png, write_obj, write_scene,
+    write_truth_driven, write_truth_fabric, SCENE_FILE,
 };
+use clothfit_cloth::math::Vec3;
 use clothfit_cloth::pipeline::{render_masks, simulate_frames};
+use clothfit_cloth::raster::{DotTextureParams, TexturedParams, TexturedRenderer};
 use clothfit_cloth::scene::{InitialPose, Scene};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 use tracing::info;
@@ -43,6 +45,9 @@ pub fn run(args: &SynthArgs) -> Result<()> {
             write_mask_png(&mask_path(dir, &camera.name, frame as u32), mask)?;
         }
     }
+    if !args.no_images {
+        write_images(dir, &scene, &frames, args.seed)?;
+    }
     let truth = dir.join("truth");
     write_truth_fabric(&truth.join("fabric.toml"), &synth.fabric)?;
     write_truth_driven(&truth.join("driven.csv"), &synth.driven)?;
@@ -65,6 +70,27 @@ pub fn run(args: &SynthArgs) -> Result<()> {
         scene.frames,
         scene.cameras.len()
     );
+    Ok(())
+}
+
+/// Writes every camera's colour frames: the cloth printed with a pattern seeded by `seed`.
+/// Frames are rendered and written one at a time, so memory does not grow with the clip.
+fn write_images(dir: &Path, scene: &Scene, frames: &[Vec<Vec3>], seed: u64) -> Result<()> {
+    let triangles = scene.grid.triangles();
+    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
+    let mut renderer = TexturedRenderer::new(TexturedParams {
+        texture: DotTextureParams {
+            seed,
+            ..DotTextureParams::default()
+        },
+        ..TexturedParams::default()
+    });
+    for camera in &scene.cameras {
+        for (frame, positions) in frames.iter().enumerate() {
+            let image = renderer.render(&camera.camera, positions, &uvs, &triangles);
+            write_colour_png(&image_path(dir, &camera.name, frame as u32), image)?;
+        }
+    }
     Ok(())
 }
 

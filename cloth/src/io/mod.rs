@@ -1,18 +1,21 @@
-//! The filesystem shell of the core: scene directories, masks as PNG, meshes as OBJ, truth files.
+//! The filesystem shell of the core: scene directories, masks and colour frames as PNG, meshes as
+//! OBJ, truth files.
 //!
 //! Every error names the path it is about; the pure checks live in `crate::scene`.
 
+mod colour_png;
 mod csv;
 mod mask_png;
 mod obj;
 mod scene_dir;
 mod truth;
 
+pub use colour_png::write_colour_png;
 pub use mask_png::{read_mask_png, write_mask_png};
 pub use obj::{read_obj, write_obj};
 pub use scene_dir::{
-    load_scene, load_scene_from, mask_file, mask_path, write_scene, InMemoryScene, SceneDir,
-    SceneFiles, SCENE_FILE,
+    image_file, image_path, load_scene, load_scene_from, mask_file, mask_path, write_scene,
+    InMemoryScene, SceneDir, SceneFiles, SCENE_FILE,
 };
 pub use truth::{read_truth_driven, read_truth_fabric, write_truth_driven, write_truth_fabric};
 

@@ -27,6 +27,19 @@ pub fn mask_file(camera: &str, frame: u32) -> PathBuf {
         .join(format!("{frame:06}.png"))
 }
 
+/// Where a scene directory keeps camera `camera`'s colour frame `frame` (optional: the fit reads
+/// masks, not images).
+pub fn image_path(dir: &Path, camera: &str, frame: u32) -> PathBuf {
+    dir.join(image_file(camera, frame))
+}
+
+/// The colour frame's path relative to the scene directory.
+pub fn image_file(camera: &str, frame: u32) -> PathBuf {
+    Path::new("images")
+        .join(camera)
+        .join(format!("{frame:06}.png"))
+}
+
 /// Where a scene's files come from: a directory, or files that arrived over the network.
 pub trait SceneFiles {
     /// The path that errors about `rel` name.

@@ -1,17 +1,22 @@
-//! Silhouettes: bit-packed masks, triangle rasterisation, XOR and IoU against observations.
+//! Silhouettes: bit-packed masks, triangle rasterisation, XOR and IoU against observations; and
+//! textured colour frames of the same coverage, for feature trackers.
 
 mod bitmask;
+mod dot_texture;
 mod error;
 mod observed_mask;
 mod pixel_box;
 mod rasterize;
 mod score;
 mod silhouette_renderer;
+mod textured_renderer;
 
 pub use bitmask::BitMask;
+pub use dot_texture::{DotTexture, DotTextureParams};
 pub use error::RasterError;
 pub use observed_mask::ObservedMask;
 pub use pixel_box::PixelBox;
 pub use rasterize::{rasterize_triangle, rasterize_triangles, EDGE_TOLERANCE, MAX_COORDINATE};
 pub use score::MaskScore;
 pub use silhouette_renderer::SilhouetteRenderer;
+pub use textured_renderer::{TexturedParams, TexturedRenderer};

@@ -50,6 +50,22 @@ where
 /// box of pixels it set.
 pub fn rasterize_triangle(a: Point2, b: Point2, c: Point2, mask: &mut BitMask) -> PixelBox {
     let (width, height) = (mask.width(), mask.height());
+    triangle_spans(a, b, c, width, height, |y, x0, x1| mask.set_span(y, x0, x1))
+}
+
+/// Walks the pixels of one triangle in a `width × height` image under the coverage rule of this
+/// module, calling `span(y, x0, x1)` for each row's covered columns `x0..x1` (non-empty, clipped
+/// to the image), and returns their box. Every renderer goes through here, so a colour image and
+/// a silhouette of the same mesh cover exactly the same pixels.
+#[inline]
+pub(super) fn triangle_spans(
+    a: Point2,
+    b: Point2,
+    c: Point2,
+    width: u32,
+    height: u32,
+    span: impl FnMut(u32, u32, u32),
+) -> PixelBox {
     if width == 0 || height == 0 || ![a, b, c].iter().all(in_range) {
         return PixelBox::EMPTY;
     }
@@ -81,7 +97,7 @@ pub fn rasterize_triangle(a: Point2, b: Point2, c: Point2, mask: &mut BitMask) -
     // The long edge bounds every row on one side for the whole triangle: on the left when `mid`
     // lies right of it (y down), so rows need no min/max of the two crossings.
     let mid_right = (bottom.x - top.x) * (mid.y - top.y) < (bottom.y - top.y) * (mid.x - top.x);
-    let mut spans = SpanWriter::new(mask);
+    let mut spans = SpanWriter::new(width, span);
     let (upper_rows, lower_rows) = (first..split.min(end), split.max(first)..end);
     if mid_right {
         upper_rows.for_each(|y| spans.row(y as u32, &long, &upper));
@@ -113,9 +129,9 @@ fn ceil_small(v: Real) -> i64 {
     t + i64::from((t as Real) < v)
 }
 
-/// Fills the row spans of one triangle and tracks the box they cover.
-struct SpanWriter<'m> {
-    mask: &'m mut BitMask,
+/// Hands the row spans of one triangle to a sink and tracks the box they cover.
+struct SpanWriter<F> {
+    span: F,
     width: u32,
     column_bound: Real,
     x0: u32,
@@ -124,11 +140,10 @@ struct SpanWriter<'m> {
     y1: u32,
 }
 
-impl<'m> SpanWriter<'m> {
-    fn new(mask: &'m mut BitMask) -> SpanWriter<'m> {
-        let width = mask.width();
+impl<F: FnMut(u32, u32, u32)> SpanWriter<F> {
+    fn new(width: u32, span: F) -> SpanWriter<F> {
         SpanWriter {
-            mask,
+            span,
             width,
             column_bound: width as Real + 1.0,
             x0: u32::MAX,
@@ -154,7 +169,7 @@ impl<'m> SpanWriter<'m> {
         if first >= end {
             return;
         }
-        self.mask.set_span(y, first, end);
+        (self.span)(y, first, end);
         self.x0 = self.x0.min(first);
         self.x1 = self.x1.max(end);
         self.y0 = self.y0.min(y);

@@ -1,0 +1,78 @@
+//! `clothfit synth` writes textured colour frames beside the masks, and `--no-images` skips them.
+
+use std::path::Path;
+
+use clothfit_cloth::io::{image_path, mask_path, read_mask_png};
+use clothfit_tests::{clothfit, small_scene};
+
+const CAMERAS: [&str; 3] = ["cam0", "cam1", "cam2"];
+
+/// The plain background: grey, 118 ± 3 (the renderer's default).
+fn is_background(p: &image::Rgb<u8>) -> bool {
+    let [r, g, b] = p.0;
+    r == g && g == b && (115..=121).contains(&r)
+}
+
+#[test]
+fn synth_writes_a_colour_frame_per_camera_and_frame() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), 2);
+    let dir = Path::new(&scene);
+    for camera in CAMERAS {
+        for frame in 0..2 {
+            let path = image_path(dir, camera, frame);
+            let image = image::open(&path)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+                .into_rgb8();
+            assert_eq!(image.dimensions(), (320, 240), "{}", path.display());
+            let mask = read_mask_png(&mask_path(dir, camera, frame)).unwrap();
+            let (mut cloth, mut printed) = (0u64, 0u64);
+            for (x, y, p) in image.enumerate_pixels() {
+                if mask.get(x, y) {
+                    cloth += 1;
+                    printed += u64::from(!is_background(p));
+                } else {
+                    assert!(is_background(p), "{camera} {frame}: ({x}, {y}) is {p:?}");
+                }
+            }
+            // Shaded print may hit the background's grey by chance, but hardly ever.
+            assert!(cloth > 0, "{camera} {frame}: no cloth");
+            assert!(
+                printed * 100 >= cloth * 99,
+                "{camera} {frame}: {printed} of {cloth} cloth pixels look like background"
+            );
+        }
+    }
+    assert!(
+        !image_path(dir, "cam0", 2).exists(),
+        "a frame past the clip"
+    );
+}
+
+#[test]
+fn no_images_writes_none() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("scene");
+    let p = out.to_str().unwrap();
+    clothfit(&[
+        "synth",
+        "--out",
+        p,
+        "--resolution",
+        "6",
+        "--frames",
+        "2",
+        "--size",
+        "160,120",
+        "--no-images",
+    ])
+    .success();
+    assert!(
+        mask_path(&out, "cam0", 0).exists(),
+        "masks are still written"
+    );
+    assert!(
+        !out.join("images").exists(),
+        "images/ written despite --no-images"
+    );
+}
