@@ -19,8 +19,8 @@ pub struct TexturedParams {
     pub ambient: Real,
     /// Background colour, 8-bit RGB. Default mid grey (118, 118, 118).
     pub background: [u8; 3],
-    /// Amplitude of the background's per-pixel noise, 8-bit levels. Default 3: enough that the
-    /// background is not perfectly flat, too little to give a tracker features.
+    /// Amplitude of the background's per-pixel noise, 8-bit levels. Default 0 (plain), which
+    /// keeps frames small on disk (noise of 3 levels makes a 640×480 PNG about 420 KB).
     pub background_noise: u8,
 }
 
@@ -31,7 +31,7 @@ impl Default for TexturedParams {
             light: Vec3::new(0.4, 1.0, 0.3),
             ambient: 0.3,
             background: [118, 118, 118],
-            background_noise: 3,
+            background_noise: 0,
         }
     }
 }
