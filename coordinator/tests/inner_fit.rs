@@ -115,3 +115,45 @@ fn the_pose_search_finds_where_the_cloth_lies() {
         found.pose, found.error
     );
 }
+
+/// Results travel without their cloth positions; replaying the driven motion must give back
+/// exactly the positions the fit itself simulated.
+#[test]
+fn replaying_the_driven_motion_gives_the_fit_positions_bit_for_bit() {
+    use clothfit_coordinator::fit::replay;
+
+    let params = LiftCornerParams {
+        resolution: 8,
+        frames: 6,
+        image_size: (160, 120),
+        ..Default::default()
+    };
+    let synth = lift_corner(&params).unwrap();
+    let (data, _) = synth.render(&Pose::default()).unwrap();
+    let observations = Arc::new(Observations::new(&data));
+    // A fabric other than the truth, so the search does some work.
+    let fabric = clothfit_cloth::model::Fabric {
+        stretch: 300.0,
+        ..synth.fabric
+    };
+    let fit = fit_frames(
+        &data.scene,
+        &observations,
+        &fabric,
+        &Pose::default(),
+        params.frames,
+        &InnerConfig::default(),
+        None,
+        &AtomicBool::new(false),
+    );
+    assert_eq!(fit.positions.len(), params.frames as usize);
+    let replayed = replay(
+        &data.scene,
+        &observations,
+        &fabric,
+        &Pose::default(),
+        &fit.driven,
+    )
+    .expect("the replay runs");
+    assert_eq!(replayed, fit.positions);
+}
