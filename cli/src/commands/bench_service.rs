@@ -7,9 +7,8 @@ use std::time::Instant;
 use anyhow::{ensure, Context, Result};
 use clothfit_proto as pb;
 
-use crate::args::{BenchServiceArgs, Preset, SynthArgs};
-use crate::commands::fit::fit_on;
-use crate::commands::service::{job_request, runtime, LocalCluster};
+use crate::args::BenchServiceArgs;
+use crate::commands::service::{fit_on, job_request, runtime, LocalCluster};
 
 pub fn run(args: &BenchServiceArgs) -> Result<()> {
     ensure!(
@@ -19,16 +18,7 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
     let scene = args.scene.clone().unwrap_or_else(|| {
         std::env::temp_dir().join(format!("clothfit-bench-service-{}", std::process::id()))
     });
-    crate::commands::synth::run(&SynthArgs {
-        preset: Preset::LiftCorner,
-        out: scene.clone(),
-        resolution: args.resolution,
-        frames: args.frames,
-        seed: 1,
-        size: (640, 480),
-        // Only the fit runs on this scene, and it reads masks, not colour frames.
-        no_images: true,
-    })?;
+    crate::commands::synth::write_fit_scene(&scene, args.resolution, args.frames)?;
     // Every candidate runs the whole clip, so runs differ only in how the work is spread.
     let request = job_request(
         &scene,

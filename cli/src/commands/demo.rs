@@ -12,24 +12,15 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clothfit_proto as pb;
 
-use crate::args::{ConnectArgs, DemoArgs, Preset, SynthArgs};
-use crate::commands::service::{connect, job_request, runtime, watch_job, write_result};
+use crate::args::{ConnectArgs, DemoArgs};
+use crate::commands::service::{fit_on, job_request, runtime, write_result};
 
 /// How long a started process may take to say where it listens.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
 
 pub fn run(args: &DemoArgs) -> Result<()> {
     let scene = args.out.join("scene");
-    crate::commands::synth::run(&SynthArgs {
-        preset: Preset::LiftCorner,
-        out: scene.clone(),
-        resolution: args.resolution,
-        frames: args.frames,
-        seed: 1,
-        size: (640, 480),
-        // Only the fit runs on this scene, and it reads masks, not colour frames.
-        no_images: true,
-    })?;
+    crate::commands::synth::write_fit_scene(&scene, args.resolution, args.frames)?;
     // A store left by an earlier demo would resume its jobs: start clean.
     let store = args.out.join("coordinator");
     if store.exists() {
@@ -82,32 +73,19 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             ..Default::default()
         },
     )?;
-    let connect_args = ConnectArgs {
-        coordinator: url.clone(),
-    };
-    let result = runtime()?.block_on(async {
-        let mut client = connect(&connect_args).await?;
-        let id = client
-            .submit_job(request)
-            .await
-            .map_err(|s| anyhow::anyhow!("submitting: {}", s.message()))?
-            .into_inner()
-            .job_id;
-        println!("job {id} submitted");
-        let job = watch_job(&connect_args, &id).await?;
-        if job.state != pb::JobState::Succeeded as i32 {
-            bail!(
-                "the job ended {}: {}",
-                clothfit_coordinator::service::state_name(job.state),
-                job.message
-            );
-        }
-        client
-            .get_result(pb::GetResultRequest { job_id: id })
-            .await
-            .map(tonic::Response::into_inner)
-            .map_err(|s| anyhow::anyhow!("fetching the result: {}", s.message()))
-    })?;
+    let connect_args = ConnectArgs { coordinator: url };
+    let result = runtime()?.block_on(fit_on(&connect_args, request))?;
+    if let Some(job) = result
+        .job
+        .as_ref()
+        .filter(|j| j.state != pb::JobState::Succeeded as i32)
+    {
+        bail!(
+            "the job ended {}: {}",
+            clothfit_coordinator::service::state_name(job.state),
+            job.message
+        );
+    }
     let out = args.out.join("result");
     write_result(&out, Some(&scene), &result, args.workers)?;
     println!("result written to {}", out.display());

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clothfit_cloth::io::{read_obj, read_truth_driven, read_truth_fabric};
 use clothfit_cloth::scene::{CameraUse, RunResult, SceneData};
 use clothfit_coordinator::fit::FitOutcome;
@@ -10,10 +10,8 @@ use clothfit_proto as pb;
 use tracing::{info, warn};
 
 use crate::accuracy::{driven_errors, mean, percent_error, vertex_error};
-use crate::args::{ConnectArgs, FitArgs};
-use crate::commands::service::{
-    connect, job_request, runtime, watch_job, write_result, LocalCluster,
-};
+use crate::args::FitArgs;
+use crate::commands::service::{fit_on, job_request, runtime, write_result, LocalCluster};
 use crate::output::mesh_path;
 use crate::plots::{error_per_frame, line_plot, Series};
 use crate::run_writer::{print_summary, write_run, RunFrames};
@@ -42,42 +40,6 @@ pub fn run(args: &FitArgs) -> Result<()> {
         result
     })?;
     write_result(&args.out, Some(&args.scene), &result, args.threads)
-}
-
-/// Submits `request`, follows it (Ctrl-C cancels it and keeps its best result) and fetches
-/// its result.
-pub async fn fit_on(
-    connect_args: &ConnectArgs,
-    request: pb::SubmitJobRequest,
-) -> Result<pb::JobResult> {
-    let mut client = connect(connect_args).await?;
-    let id = client
-        .submit_job(request)
-        .await
-        .map_err(|s| anyhow::anyhow!("submitting: {}", s.message()))?
-        .into_inner()
-        .job_id;
-    let watch = watch_job(connect_args, &id);
-    tokio::pin!(watch);
-    let job = tokio::select! {
-        job = &mut watch => job?,
-        _ = tokio::signal::ctrl_c() => {
-            warn!("cancelled: writing the best result found so far");
-            client
-                .cancel_job(pb::CancelJobRequest { job_id: id.clone() })
-                .await
-                .map_err(|s| anyhow::anyhow!("cancelling: {}", s.message()))?;
-            watch.await?
-        }
-    };
-    if job.state == pb::JobState::Failed as i32 {
-        bail!("the fit failed: {}", job.message);
-    }
-    client
-        .get_result(pb::GetResultRequest { job_id: id.clone() })
-        .await
-        .map(tonic::Response::into_inner)
-        .map_err(|s| anyhow::anyhow!("fetching the result: {}", s.message()))
 }
 
 /// Writes a fit's result directory and prints its summary, with the accuracy against the

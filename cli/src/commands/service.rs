@@ -15,7 +15,7 @@ use clothfit_proto::{self as pb, bundle_from_dir};
 use clothfit_worker::{serve, WorkerOptions, WorkerService};
 use indicatif::{ProgressBar, ProgressStyle};
 use tonic::transport::Channel;
-use tracing::warn;
+use tracing::{info, warn};
 
 use crate::args::{ConnectArgs, CoordinatorArgs, JobArgs, ResultArgs, SubmitArgs};
 
@@ -124,6 +124,43 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
         }
         Ok(())
     })
+}
+
+/// Submits `request`, follows it (Ctrl-C cancels it and keeps its best result) and fetches
+/// its result.
+pub async fn fit_on(
+    connect_args: &ConnectArgs,
+    request: pb::SubmitJobRequest,
+) -> Result<pb::JobResult> {
+    let mut client = connect(connect_args).await?;
+    let id = client
+        .submit_job(request)
+        .await
+        .map_err(|s| anyhow::anyhow!("submitting: {}", s.message()))?
+        .into_inner()
+        .job_id;
+    info!(job = %id, "submitted");
+    let watch = watch_job(connect_args, &id);
+    tokio::pin!(watch);
+    let job = tokio::select! {
+        job = &mut watch => job?,
+        _ = tokio::signal::ctrl_c() => {
+            warn!("cancelled: writing the best result found so far");
+            client
+                .cancel_job(pb::CancelJobRequest { job_id: id.clone() })
+                .await
+                .map_err(|s| anyhow::anyhow!("cancelling: {}", s.message()))?;
+            watch.await?
+        }
+    };
+    if job.state == pb::JobState::Failed as i32 {
+        bail!("the fit failed: {}", job.message);
+    }
+    client
+        .get_result(pb::GetResultRequest { job_id: id.clone() })
+        .await
+        .map(tonic::Response::into_inner)
+        .map_err(|s| anyhow::anyhow!("fetching the result: {}", s.message()))
 }
 
 pub fn watch(args: &JobArgs) -> Result<()> {

@@ -94,6 +94,20 @@ fn write_images(dir: &Path, scene: &Scene, frames: &[Vec<Vec3>], seed: u64) -> R
     Ok(())
 }
 
+/// Writes the default lift-corner scene for a fit only: masks and truth, no colour frames
+/// (the fit reads masks).
+pub fn write_fit_scene(dir: &Path, resolution: usize, frames: u32) -> Result<()> {
+    run(&SynthArgs {
+        preset: Preset::LiftCorner,
+        out: dir.to_path_buf(),
+        resolution,
+        frames,
+        seed: 1,
+        size: (640, 480),
+        no_images: true,
+    })
+}
+
 fn reread(dir: &Path) -> Result<Scene> {
     let file = dir.join(SCENE_FILE);
     let text =

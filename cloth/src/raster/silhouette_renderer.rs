@@ -87,13 +87,13 @@ impl SilhouetteRenderer {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::math::{Mat3, Real};
     use crate::model::{ClothGrid, Pose};
 
     /// A distorted camera 2 m above the origin, looking straight down (+z_cam = −y_world).
-    fn overhead_camera() -> Camera {
+    pub(crate) fn overhead_camera() -> Camera {
         let k = Mat3::new(300.0, 0.0, 100.5, 0.0, 300.0, 80.5, 0.0, 0.0, 1.0);
         let r = Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
         Camera::new(

@@ -318,25 +318,10 @@ fn mix(mut z: u64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::math::Mat3;
     use crate::model::{ClothGrid, Pose};
     use crate::raster::dot_texture::BASE;
+    use crate::raster::silhouette_renderer::tests::overhead_camera;
     use crate::raster::SilhouetteRenderer;
-
-    /// A distorted camera 2 m above the origin, looking straight down (+z_cam = −y_world).
-    fn overhead_camera() -> Camera {
-        let k = Mat3::new(300.0, 0.0, 100.5, 0.0, 300.0, 80.5, 0.0, 0.0, 1.0);
-        let r = Mat3::new(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0);
-        Camera::new(
-            k,
-            [-0.2, 0.05, 0.001, 0.0, 0.0],
-            r,
-            Vec3::new(0.0, 0.0, 2.0),
-            200,
-            160,
-        )
-        .expect("valid camera")
-    }
 
     struct Mesh {
         positions: Vec<Vec3>,
