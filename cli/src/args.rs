@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use clothfit_worker::security_args::{ClientSecurityArgs, ServiceSecurityArgs};
 
 /// Fit a mass-spring cloth simulation to multi-camera silhouettes.
 #[derive(Debug, Parser)]
@@ -61,6 +62,19 @@ pub struct ConnectArgs {
         default_value = "http://127.0.0.1:50051"
     )]
     pub coordinator: String,
+    /// TLS (for https:// URLs) and the cluster token.
+    #[command(flatten)]
+    pub security: ClientSecurityArgs,
+}
+
+impl ConnectArgs {
+    /// A plain-text connection without a token, as the in-process cluster on loopback takes.
+    pub fn plain(coordinator: String) -> ConnectArgs {
+        ConnectArgs {
+            coordinator,
+            security: ClientSecurityArgs::default(),
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -83,6 +97,10 @@ pub struct CoordinatorArgs {
     /// Largest gRPC message accepted or sent, MiB (a submitted scene travels in one).
     #[arg(long, default_value_t = 256)]
     pub max_message_mib: usize,
+    /// TLS for this server (--tls-cert, --tls-key, --tls-client-ca), for reaching the workers
+    /// (--tls-ca, --tls-client-cert, --tls-client-key), and the cluster token.
+    #[command(flatten)]
+    pub security: ServiceSecurityArgs,
 }
 
 #[derive(Debug, Args)]

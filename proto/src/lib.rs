@@ -1,9 +1,11 @@
 //! `clothfit-proto`: the gRPC API of the clothfit coordinator and workers (`clothfit.v1`),
 //! generated from `proto/clothfit.proto`, and the conversions between its messages and the
-//! core's types.
+//! core's types, and the transport security ([`security`]) both services and their clients
+//! share.
 
 mod convert;
 mod scene_bundle;
+pub mod security;
 
 #[allow(clippy::all, clippy::pedantic, missing_docs)]
 mod generated {

@@ -28,6 +28,8 @@ impl Process {
         let mut child = Command::new(clothfit_bin())
             .args(args)
             .env("RUST_LOG", "info")
+            // Tests give tokens by file, so a token in the shell changes nothing.
+            .env_remove("CLOTHFIT_TOKEN")
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(stderr)

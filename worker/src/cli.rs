@@ -6,6 +6,7 @@ use anyhow::Context;
 use clap::Args;
 use tracing::info;
 
+use crate::security_args::ServiceSecurityArgs;
 use crate::{serve, WorkerOptions, WorkerService};
 
 /// Runs a worker: evaluates candidate fabrics for a coordinator.
@@ -18,7 +19,8 @@ pub struct WorkerArgs {
     /// The coordinator to register with, e.g. http://127.0.0.1:50051.
     #[arg(long)]
     pub coordinator: Option<String>,
-    /// The URL the coordinator reaches this worker at (default: http://<listen address>).
+    /// The URL the coordinator reaches this worker at (default: http://<listen address>, or
+    /// https:// with --tls-cert).
     #[arg(long)]
     pub advertise: Option<String>,
     /// Candidates evaluated at once (default: the machine's cores).
@@ -30,6 +32,10 @@ pub struct WorkerArgs {
     /// Largest gRPC message accepted or sent, MiB.
     #[arg(long, default_value_t = 256)]
     pub max_message_mib: usize,
+    /// TLS for this worker's server (--tls-cert, --tls-key, --tls-client-ca), for reaching the
+    /// coordinator (--tls-ca, --tls-client-cert, --tls-client-key), and the cluster token.
+    #[command(flatten)]
+    pub security: ServiceSecurityArgs,
 }
 
 /// `clothfit-worker`'s own argument parser.
@@ -56,6 +62,14 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    let server_security = args.security.server()?;
+    let coordinator_security = args.security.client()?;
+    if let Some(url) = &args.coordinator {
+        // A URL that cannot work fails now, not in the registration loop's retries.
+        coordinator_security
+            .endpoint(url)
+            .context("--coordinator")?;
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .worker_threads(2)
@@ -69,11 +83,20 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
         let addr = listener.local_addr().context("reading the bound address")?;
         // Tests and launchers read the chosen port from this line.
         println!("listening on {addr}");
-        let advertise = args.advertise.unwrap_or_else(|| format!("http://{addr}"));
+        let scheme = if server_security.is_tls() {
+            "https"
+        } else {
+            "http"
+        };
+        let advertise = args
+            .advertise
+            .unwrap_or_else(|| format!("{scheme}://{addr}"));
         let service = WorkerService::new(WorkerOptions {
             threads,
             max_cache_bytes: args.max_cache_mib << 20,
             max_message_bytes: args.max_message_mib << 20,
+            server_security,
+            coordinator_security,
         });
         serve(
             service,

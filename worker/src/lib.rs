@@ -6,10 +6,13 @@
 //!   coordinator is away.
 //! - [`serve`]: both, with health and reflection, until a shutdown signal; in-flight
 //!   evaluations finish before it returns.
+//! - [`security_args`]: the TLS and token flags, shared with the coordinator and the client
+//!   commands.
 
 pub mod cli;
 mod registration;
 mod scene_cache;
+pub mod security_args;
 mod service;
 
 pub use registration::keep_registered;

@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use clothfit_coordinator::fit::{fit_frames, TrialOutcome};
 use clothfit_coordinator::service::{decode_scene, wire};
+use clothfit_proto::security::{ClientSecurity, ServerSecurity};
 use clothfit_proto::worker_server::{Worker, WorkerServer};
 use clothfit_proto::{self as pb, scene_id};
 use tokio::net::TcpListener;
@@ -25,6 +26,10 @@ pub struct WorkerOptions {
     pub max_cache_bytes: usize,
     /// Largest message accepted or sent.
     pub max_message_bytes: usize,
+    /// TLS and the token required of callers (the coordinator).
+    pub server_security: ServerSecurity,
+    /// How to reach the coordinator when registering.
+    pub coordinator_security: ClientSecurity,
 }
 
 impl Default for WorkerOptions {
@@ -33,6 +38,8 @@ impl Default for WorkerOptions {
             threads: 1,
             max_cache_bytes: 1 << 30,
             max_message_bytes: 256 << 20,
+            server_security: ServerSecurity::default(),
+            coordinator_security: ClientSecurity::default(),
         }
     }
 }
@@ -175,14 +182,18 @@ pub async fn serve(
 ) -> Result<(), tonic::transport::Error> {
     let limit = service.options.max_message_bytes;
     let threads = service.options.threads as u32;
+    let security = service.options.server_security.clone();
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<WorkerServer<WorkerService>>().await;
-    let mut server = tonic::transport::Server::builder().add_service(health_service);
+    // Health needs no token, so probes need no secret; everything else goes through `guard`.
+    let mut server = security
+        .apply(tonic::transport::Server::builder())?
+        .add_service(health_service);
     if let Ok(reflection) = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
         .build_v1()
     {
-        server = server.add_service(reflection);
+        server = server.add_service(security.guard(reflection));
     }
     let registration = coordinator.map(|(coordinator, advertise)| {
         let name = hostname();
@@ -191,14 +202,23 @@ pub async fn serve(
             advertise,
             threads,
             name,
+            service.options.coordinator_security.clone(),
         ))
     });
-    info!(addr = ?listener.local_addr().ok(), threads, "worker listening");
+    info!(
+        addr = ?listener.local_addr().ok(),
+        threads,
+        tls = security.is_tls(),
+        token = security.has_token(),
+        "worker listening"
+    );
     let served = server
         .add_service(
-            WorkerServer::new(service)
-                .max_decoding_message_size(limit)
-                .max_encoding_message_size(limit),
+            security.guard(
+                WorkerServer::new(service)
+                    .max_decoding_message_size(limit)
+                    .max_encoding_message_size(limit),
+            ),
         )
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
         .await;

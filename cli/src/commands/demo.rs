@@ -73,7 +73,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
             ..Default::default()
         },
     )?;
-    let connect_args = ConnectArgs { coordinator: url };
+    let connect_args = ConnectArgs::plain(url);
     let result = runtime()?.block_on(fit_on(&connect_args, request))?;
     if let Some(job) = result
         .job
@@ -113,6 +113,8 @@ impl Processes {
         let stderr = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
         let mut child = Command::new(&exe)
             .args(args)
+            // The demo's cluster is plain text on loopback: no token, whatever the shell has.
+            .env_remove(clothfit_proto::security::flags::TOKEN_ENV)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(stderr)

@@ -11,10 +11,10 @@ use clothfit_coordinator::service::{
     DispatchConfig, Dispatcher,
 };
 use clothfit_proto::coordinator_client::CoordinatorClient;
+use clothfit_proto::security::{error_chain, AuthChannel};
 use clothfit_proto::{self as pb, bundle_from_dir};
 use clothfit_worker::{serve, WorkerOptions, WorkerService};
 use indicatif::{ProgressBar, ProgressStyle};
-use tonic::transport::Channel;
 use tracing::{info, warn};
 
 use crate::args::{ConnectArgs, CoordinatorArgs, JobArgs, ResultArgs, SubmitArgs};
@@ -31,15 +31,20 @@ pub fn runtime() -> Result<tokio::runtime::Runtime> {
         .context("starting the runtime")
 }
 
-pub async fn connect(args: &ConnectArgs) -> Result<CoordinatorClient<Channel>> {
-    let endpoint = tonic::transport::Endpoint::from_shared(args.coordinator.clone())
-        .with_context(|| format!("--coordinator {:?} is not a URL", args.coordinator))?
+pub async fn connect(args: &ConnectArgs) -> Result<CoordinatorClient<AuthChannel>> {
+    let security = args.security.client()?;
+    let endpoint = security
+        .endpoint(&args.coordinator)
+        .context("--coordinator")?
         .connect_timeout(Duration::from_secs(5));
-    let channel = endpoint
-        .connect()
-        .await
-        .with_context(|| format!("cannot reach the coordinator at {}", args.coordinator))?;
-    Ok(CoordinatorClient::new(channel)
+    let channel = endpoint.connect().await.map_err(|e| {
+        anyhow::anyhow!(
+            "cannot reach the coordinator at {}: {}",
+            args.coordinator,
+            error_chain(&e)
+        )
+    })?;
+    Ok(CoordinatorClient::new(security.intercept(channel))
         .max_decoding_message_size(MAX_MESSAGE)
         .max_encoding_message_size(MAX_MESSAGE))
 }
@@ -60,7 +65,9 @@ pub fn run_coordinator(args: &CoordinatorArgs) -> Result<()> {
             worker_timeout: Duration::from_millis(args.worker_timeout_ms.max(20)),
             eval_deadline: Duration::from_secs_f64(args.eval_deadline_s),
             max_message_bytes: args.max_message_mib << 20,
+            worker_security: args.security.client()?,
         },
+        security: args.security.server()?,
     };
     runtime()?.block_on(async {
         let listener = tokio::net::TcpListener::bind(args.listen)
@@ -174,6 +181,8 @@ pub fn watch(args: &JobArgs) -> Result<()> {
 /// Follows a job with a progress bar until it finishes, reconnecting while the coordinator
 /// restarts; returns its final state.
 pub async fn watch_job(connect_args: &ConnectArgs, id: &str) -> Result<pb::Job> {
+    // Unusable security flags fail now rather than as five minutes of reconnecting.
+    connect_args.security.client()?;
     let bar = ProgressBar::new(1);
     bar.set_style(
         ProgressStyle::with_template(
@@ -191,8 +200,14 @@ pub async fn watch_job(connect_args: &ConnectArgs, id: &str) -> Result<pb::Job> 
             }
             Ok(None) => {}
             Err(e)
-                if e.downcast_ref::<tonic::Status>()
-                    .is_some_and(|s| s.code() == tonic::Code::NotFound) =>
+                if e.downcast_ref::<tonic::Status>().is_some_and(|s| {
+                    matches!(
+                        s.code(),
+                        tonic::Code::NotFound
+                            | tonic::Code::Unauthenticated
+                            | tonic::Code::PermissionDenied
+                    )
+                }) =>
             {
                 bar.finish_and_clear();
                 return Err(e);
@@ -350,6 +365,7 @@ impl LocalCluster {
         let service = CoordinatorService::start(&CoordinatorOptions {
             data: None,
             dispatch: DispatchConfig::default(),
+            security: Default::default(),
         })
         .context("starting the coordinator")?;
         let pool = service.pool().clone();
@@ -392,9 +408,7 @@ impl LocalCluster {
     }
 
     pub fn connect_args(&self) -> ConnectArgs {
-        ConnectArgs {
-            coordinator: self.url.clone(),
-        }
+        ConnectArgs::plain(self.url.clone())
     }
 
     /// Stops the servers and waits for them.

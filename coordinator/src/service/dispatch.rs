@@ -10,10 +10,10 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::oneshot;
 use tokio::task::AbortHandle;
-use tonic::transport::{Channel, Endpoint};
 use tonic::Code;
 use tracing::{debug, info, warn};
 
+use clothfit_proto::security::{AuthChannel, ClientSecurity};
 use clothfit_proto::worker_client::WorkerClient;
 use clothfit_proto::{self as pb};
 
@@ -28,6 +28,8 @@ pub struct DispatchConfig {
     pub eval_deadline: Duration,
     /// Largest message sent to or accepted from a worker.
     pub max_message_bytes: usize,
+    /// How workers are reached: TLS (then only https:// workers may register) and the token.
+    pub worker_security: ClientSecurity,
 }
 
 impl Default for DispatchConfig {
@@ -37,6 +39,7 @@ impl Default for DispatchConfig {
             worker_timeout: Duration::from_secs(5),
             eval_deadline: Duration::from_secs(900),
             max_message_bytes: 256 << 20,
+            worker_security: ClientSecurity::default(),
         }
     }
 }
@@ -56,7 +59,7 @@ struct Ticket {
 struct WorkerEntry {
     name: String,
     url: String,
-    client: WorkerClient<Channel>,
+    client: WorkerClient<AuthChannel>,
     threads: usize,
     running: HashMap<u64, (Ticket, AbortHandle)>,
     loaded: HashSet<String>,
@@ -159,19 +162,19 @@ impl Dispatcher {
 
     /// Adds a worker reachable at `url`; returns its id.
     pub fn register(&self, url: &str, name: &str, threads: usize) -> Result<String, String> {
-        let endpoint = Endpoint::from_shared(url.to_string())
-            .map_err(|e| format!("url {url:?} is not a usable address: {e}"))?;
         // The channel would accept any URI and only fail once a candidate is sent.
-        let uri = endpoint.uri();
-        if uri.scheme_str() != Some("http") || uri.host().is_none_or(str::is_empty) {
-            return Err(format!(
-                "url {url:?} is not an http:// address with a host (e.g. http://10.0.0.7:50061)"
-            ));
-        }
-        let endpoint = endpoint
+        let endpoint = self
+            .config
+            .worker_security
+            .endpoint(url)
+            .map_err(|e| e.to_string())?
             .connect_timeout(Duration::from_secs(5))
             .tcp_nodelay(true);
-        let client = WorkerClient::new(endpoint.connect_lazy())
+        let channel = self
+            .config
+            .worker_security
+            .intercept(endpoint.connect_lazy());
+        let client = WorkerClient::new(channel)
             .max_decoding_message_size(self.config.max_message_bytes)
             .max_encoding_message_size(self.config.max_message_bytes);
         let id = format!("w-{:016x}", rand::random::<u64>());
@@ -328,7 +331,7 @@ impl Dispatcher {
         self,
         worker: String,
         ticket: u64,
-        mut client: WorkerClient<Channel>,
+        mut client: WorkerClient<AuthChannel>,
         request: Arc<pb::EvaluateRequest>,
         load: Option<Arc<pb::SceneBundle>>,
     ) {

@@ -6,6 +6,7 @@ use std::pin::Pin;
 use std::sync::Arc;
 
 use clothfit_proto::coordinator_server::{Coordinator, CoordinatorServer};
+use clothfit_proto::security::ServerSecurity;
 use clothfit_proto::{self as pb};
 use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
@@ -23,6 +24,8 @@ pub struct CoordinatorOptions {
     /// The store's directory; `None` keeps everything in memory (nothing survives a restart).
     pub data: Option<PathBuf>,
     pub dispatch: DispatchConfig,
+    /// TLS and the token required of callers (clients and workers).
+    pub security: ServerSecurity,
 }
 
 /// The coordinator's service state.
@@ -30,6 +33,7 @@ pub struct CoordinatorOptions {
 pub struct CoordinatorService {
     jobs: Arc<Jobs>,
     pool: Dispatcher,
+    security: ServerSecurity,
 }
 
 impl CoordinatorService {
@@ -57,7 +61,11 @@ impl CoordinatorService {
         if resumed > 0 {
             info!(resumed, "resumed unfinished jobs");
         }
-        Ok(CoordinatorService { jobs, pool })
+        Ok(CoordinatorService {
+            jobs,
+            pool,
+            security: options.security.clone(),
+        })
     }
 
     pub fn pool(&self) -> &Dispatcher {
@@ -83,13 +91,24 @@ impl CoordinatorService {
             .register_encoded_file_descriptor_set(pb::FILE_DESCRIPTOR_SET)
             .build_v1();
         let addr: Option<SocketAddr> = listener.local_addr().ok();
-        info!(?addr, "coordinator listening");
-        let service = CoordinatorServer::new(self)
-            .max_decoding_message_size(limit)
-            .max_encoding_message_size(limit);
-        let mut server = tonic::transport::Server::builder().add_service(health_service);
+        let security = self.security.clone();
+        info!(
+            ?addr,
+            tls = security.is_tls(),
+            token = security.has_token(),
+            "coordinator listening"
+        );
+        let service = security.guard(
+            CoordinatorServer::new(self)
+                .max_decoding_message_size(limit)
+                .max_encoding_message_size(limit),
+        );
+        // Health needs no token, so probes need no secret; everything else goes through `guard`.
+        let mut server = security
+            .apply(tonic::transport::Server::builder())?
+            .add_service(health_service);
         if let Ok(reflection) = reflection {
-            server = server.add_service(reflection);
+            server = server.add_service(security.guard(reflection));
         }
         server
             .add_service(service)
