@@ -50,11 +50,12 @@ const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum SecurityError {
-    #[error("{flag} {}: cannot read the file: {source}", path.display())]
+    #[error("{flag} {}: cannot read the file: {error}", path.display())]
     Read {
         flag: &'static str,
         path: PathBuf,
-        source: std::io::Error,
+        // In the message, not a `source`, so chains print it once.
+        error: std::io::Error,
     },
     #[error("{flag} {}: {reason}", path.display())]
     File {
@@ -387,10 +388,10 @@ impl fmt::Debug for ClientSecurity {
 }
 
 fn read(flag: &'static str, path: &Path) -> Result<Vec<u8>, SecurityError> {
-    std::fs::read(path).map_err(|source| SecurityError::Read {
+    std::fs::read(path).map_err(|error| SecurityError::Read {
         flag,
         path: path.to_path_buf(),
-        source,
+        error,
     })
 }
 

@@ -67,7 +67,7 @@ impl Pki {
             .with_token(token.map(|t| Token::new(t, "test").expect("a valid token")))
             .with_tls(
                 &self.dir.path().join(ca),
-                client_cert.then(|| (identity.0.as_path(), identity.1.as_path())),
+                client_cert.then_some((identity.0.as_path(), identity.1.as_path())),
             )
             .expect("the test certificates load")
     }

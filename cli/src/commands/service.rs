@@ -50,7 +50,13 @@ pub async fn connect(args: &ConnectArgs) -> Result<CoordinatorClient<AuthChannel
 }
 
 fn status(e: tonic::Status) -> anyhow::Error {
-    anyhow::anyhow!("{:?}: {}", e.code(), e.message())
+    // A transport failure (e.g. plain text to a TLS port) says what happened only in its source.
+    let detail = match std::error::Error::source(&e).map(error_chain) {
+        Some(chain) if chain.starts_with(e.message()) => chain,
+        Some(chain) => format!("{}: {chain}", e.message()),
+        None => e.message().to_string(),
+    };
+    anyhow::anyhow!("{:?}: {detail}", e.code())
 }
 
 pub fn run_coordinator(args: &CoordinatorArgs) -> Result<()> {
