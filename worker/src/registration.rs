@@ -26,8 +26,12 @@ pub async fn keep_registered(
         match register_and_beat(&coordinator, &advertise, threads, &name, &security).await {
             Ok(()) => retry = FIRST_RETRY, // Forgotten by the coordinator: register again now.
             Err(e) => {
-                if matches!(e.code(), Code::Unauthenticated | Code::PermissionDenied) {
-                    // Retrying cannot help until someone fixes the token; say so every time.
+                if matches!(
+                    e.code(),
+                    Code::Unauthenticated | Code::PermissionDenied | Code::InvalidArgument
+                ) {
+                    // Retrying cannot help until someone fixes the token or the URL; say so
+                    // every time.
                     warn!(%coordinator, "the coordinator refused this worker: {}", e.message());
                 } else if retry == FIRST_RETRY {
                     warn!(%coordinator, "cannot register: {}; retrying", e.message());
