@@ -2,7 +2,7 @@
 //! and what the RPCs cost on top of the evaluations.
 
 use std::io::Write;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{ensure, Context, Result};
 use clothfit_proto as pb;
@@ -41,15 +41,20 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
     ];
     let rt = runtime()?;
     let mut first: Option<(f64, pb::FitResult)> = None;
+    let mut probe = None;
     for &n in &args.workers {
-        let (wall, result, stats) = rt.block_on(async {
+        let (wall, result, stats, rtt) = rt.block_on(async {
             let cluster = LocalCluster::start(n as usize).await?;
             let started = Instant::now();
             let result = fit_on(&cluster.connect_args(), request.clone()).await;
             let wall = started.elapsed().as_secs_f64();
             let stats = cluster.pool().stats();
+            let rtt = match cluster.worker_urls().first() {
+                Some(url) => Some(round_trip(url).await?),
+                None => None,
+            };
             cluster.shutdown().await;
-            anyhow::Ok((wall, result?, stats))
+            anyhow::Ok((wall, result?, stats, rtt))
         })?;
         let fit = result.fit.context("a result without its fit")?;
         let rate = fit.outer_evaluations as f64 / wall;
@@ -66,6 +71,9 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
             "{n},{wall:.3},{},{rate:.4},{speedup:.3},{:.4},{:.4},{overhead_pct:.3}",
             fit.outer_evaluations, stats.round_trip_s, stats.worker_s
         ));
+        if let Some(rtt) = rtt.filter(|_| probe.is_none()) {
+            probe = Some((rtt, stats.worker_s / fit.inner_evaluations.max(1) as f64));
+        }
         match &first {
             None => first = Some((rate, fit)),
             Some((_, reference)) if args.deterministic => ensure!(
@@ -76,10 +84,46 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
             Some(_) => {}
         }
     }
+    if let Some((rtt, one_frame_s)) = probe {
+        // What sending every one-frame evaluation of the inner layer as its own call would add.
+        println!(
+            "Worker RPC round trip (loopback, median of {PROBES}): {:.0} µs; one-frame evaluation: \
+             {:.2} ms on average, so a call per one-frame evaluation would add {:.1} %",
+            rtt.as_secs_f64() * 1e6,
+            one_frame_s * 1e3,
+            100.0 * rtt.as_secs_f64() / one_frame_s.max(f64::MIN_POSITIVE)
+        );
+    }
     if let Some(path) = &args.csv {
         let mut f =
             std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         writeln!(f, "{}", csv.join("\n")).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+const PROBES: usize = 500;
+
+/// The median round trip of a minimal `Evaluate` call, answered at once (an unknown scene).
+async fn round_trip(url: &str) -> Result<Duration> {
+    let mut client = pb::worker_client::WorkerClient::connect(url.to_string())
+        .await
+        .with_context(|| format!("connecting to the worker at {url}"))?;
+    let mut times = Vec::with_capacity(PROBES);
+    for _ in 0..PROBES {
+        let started = Instant::now();
+        let answer = client
+            .evaluate(pb::EvaluateRequest {
+                scene_id: "round-trip-probe".into(),
+                ..Default::default()
+            })
+            .await;
+        times.push(started.elapsed());
+        ensure!(
+            matches!(&answer, Err(s) if s.code() == tonic::Code::FailedPrecondition),
+            "the round-trip probe expected FAILED_PRECONDITION, got {answer:?}"
+        );
+    }
+    times.sort();
+    Ok(times[PROBES / 2])
 }

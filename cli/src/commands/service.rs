@@ -332,6 +332,7 @@ pub fn write_result(
 /// A coordinator (in-memory store) and workers in this process, on loopback ports.
 pub struct LocalCluster {
     url: String,
+    worker_urls: Vec<String>,
     pool: Dispatcher,
     stop: tokio::sync::watch::Sender<bool>,
     servers: Vec<tokio::task::JoinHandle<()>>,
@@ -363,9 +364,11 @@ impl LocalCluster {
                 }
             }
         })];
+        let mut worker_urls = Vec::new();
         for _ in 0..workers.max(1) {
             let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
             let advertise = format!("http://{}", listener.local_addr()?);
+            worker_urls.push(advertise.clone());
             let worker = WorkerService::new(WorkerOptions {
                 threads: 1,
                 ..WorkerOptions::default()
@@ -380,10 +383,16 @@ impl LocalCluster {
         }
         Ok(LocalCluster {
             url,
+            worker_urls,
             pool,
             stop,
             servers,
         })
+    }
+
+    /// The workers' URLs.
+    pub fn worker_urls(&self) -> &[String] {
+        &self.worker_urls
     }
 
     /// The coordinator's worker pool.
