@@ -49,7 +49,13 @@ pub enum Command {
     /// Synthesise the lift-corner scene and fit it with a local coordinator and worker
     /// processes, then report the accuracy against the truth.
     Demo(DemoArgs),
+    /// Check that a coordinator or worker (default: this host's coordinator, port 50051) is
+    /// serving; exits 0 only when it is. For container health checks.
+    Health(clothfit_worker::cli::HealthArgs),
 }
+
+/// Where `clothfit health` looks by default: a coordinator on its default port.
+pub const DEFAULT_COORDINATOR_URL: &str = "http://127.0.0.1:50051";
 
 /// Where the coordinator is.
 #[derive(Debug, Args, Clone)]
@@ -440,6 +446,23 @@ mod tests {
             (b.sweep, b.resolutions, b.substeps),
             (true, vec![6, 10], vec![1])
         );
+    }
+
+    #[test]
+    fn health_flags() {
+        let Command::Health(h) = parse(&["health"]).unwrap().command else {
+            panic!("not health")
+        };
+        assert_eq!((h.url, h.timeout_ms), (None, 3000));
+        let cli = parse(&["health", "http://coord:50051", "--timeout-ms", "250"]);
+        let Command::Health(h) = cli.unwrap().command else {
+            panic!("not health")
+        };
+        assert_eq!(
+            (h.url.as_deref(), h.timeout_ms),
+            (Some("http://coord:50051"), 250)
+        );
+        assert!(parse(&["health", "a", "b"]).is_err());
     }
 
     #[test]

@@ -39,6 +39,7 @@ fn main() -> ExitCode {
         Command::Jobs(a) => commands::service::jobs(a),
         Command::Cancel(a) => commands::service::cancel(a),
         Command::Demo(a) => commands::demo::run(a),
+        Command::Health(a) => clothfit_worker::cli::health(a, args::DEFAULT_COORDINATOR_URL),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

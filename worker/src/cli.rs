@@ -1,12 +1,17 @@
-//! The worker's command line, shared by `clothfit-worker` and `clothfit worker`.
+//! The worker's command line, shared by `clothfit-worker` and `clothfit worker`, and the
+//! health probe both binaries offer (`clothfit-worker health`, `clothfit health`).
 
 use std::net::SocketAddr;
+use std::time::Duration;
 
 use anyhow::Context;
-use clap::Args;
+use clap::{Args, Subcommand};
 use tracing::info;
 
 use crate::{serve, WorkerOptions, WorkerService};
+
+/// Where `clothfit-worker health` looks by default: a worker on its default port.
+pub const DEFAULT_WORKER_URL: &str = "http://127.0.0.1:50061";
 
 /// Runs a worker: evaluates candidate fabrics for a coordinator.
 #[derive(Args, Debug, Clone)]
@@ -32,12 +37,52 @@ pub struct WorkerArgs {
     pub max_message_mib: usize,
 }
 
-/// `clothfit-worker`'s own argument parser.
+/// `clothfit-worker`'s own argument parser: the worker's flags, or a subcommand.
 #[derive(clap::Parser, Debug)]
-#[command(name = "clothfit-worker", version)]
+#[command(name = "clothfit-worker", version, args_conflicts_with_subcommands = true)]
 pub struct WorkerCommand {
+    #[command(subcommand)]
+    pub command: Option<WorkerSubcommand>,
     #[command(flatten)]
     pub args: WorkerArgs,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum WorkerSubcommand {
+    /// Check that a worker (default: this host's, on port 50061) is serving.
+    Health(HealthArgs),
+}
+
+/// Checks a server's health through `grpc.health.v1`, for container health checks and
+/// orchestrators' probes: exits 0 only when it reports SERVING.
+#[derive(Args, Debug, Clone)]
+pub struct HealthArgs {
+    /// The server's URL, e.g. http://127.0.0.1:50051.
+    pub url: Option<String>,
+    /// The service to ask about (default: the server as a whole), e.g. clothfit.v1.Worker.
+    #[arg(long, default_value = "")]
+    pub service: String,
+    /// Give up after this long, ms (connecting and the call together).
+    #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub timeout_ms: u64,
+}
+
+/// Runs the health probe against `args.url`, or `default_url` without one; prints the
+/// outcome and errors unless the server is serving.
+pub fn health(args: &HealthArgs, default_url: &str) -> anyhow::Result<()> {
+    let url = args.url.as_deref().unwrap_or(default_url);
+    // One short call: a single-threaded runtime is plenty and starts fastest.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the runtime")?;
+    runtime.block_on(crate::health::check(
+        url,
+        &args.service,
+        Duration::from_millis(args.timeout_ms),
+    ))?;
+    println!("{url}: SERVING");
+    Ok(())
 }
 
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`).
@@ -109,4 +154,67 @@ pub async fn shutdown_signal() {
         () = term => {},
     }
     info!("shutting down: finishing work in flight");
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<WorkerCommand, clap::Error> {
+        WorkerCommand::try_parse_from(std::iter::once("clothfit-worker").chain(args.iter().copied()))
+    }
+
+    #[test]
+    fn the_worker_flags_run_a_worker() {
+        let command = parse(&[
+            "--listen",
+            "0.0.0.0:50061",
+            "--coordinator",
+            "http://coord:50051",
+            "--advertise",
+            "http://w1:50061",
+            "--threads",
+            "3",
+        ])
+        .unwrap();
+        assert!(command.command.is_none());
+        let a = command.args;
+        assert_eq!(a.listen, "0.0.0.0:50061".parse().unwrap());
+        assert_eq!(a.coordinator.as_deref(), Some("http://coord:50051"));
+        assert_eq!(a.advertise.as_deref(), Some("http://w1:50061"));
+        assert_eq!((a.threads, a.max_cache_mib), (Some(3), 1024));
+        let defaults = parse(&[]).unwrap();
+        assert!(defaults.command.is_none());
+        assert_eq!(defaults.args.listen, "127.0.0.1:50061".parse().unwrap());
+    }
+
+    #[test]
+    fn health_takes_an_optional_url() {
+        let Some(WorkerSubcommand::Health(h)) = parse(&["health"]).unwrap().command else {
+            panic!("not health")
+        };
+        assert_eq!((h.url, h.service.as_str(), h.timeout_ms), (None, "", 3000));
+        let command = parse(&[
+            "health",
+            "http://w1:50061",
+            "--service",
+            "clothfit.v1.Worker",
+            "--timeout-ms",
+            "500",
+        ]);
+        let Some(WorkerSubcommand::Health(h)) = command.unwrap().command else {
+            panic!("not health")
+        };
+        assert_eq!(h.url.as_deref(), Some("http://w1:50061"));
+        assert_eq!((h.service.as_str(), h.timeout_ms), ("clothfit.v1.Worker", 500));
+        assert!(parse(&["health", "--timeout-ms", "0"]).is_err());
+    }
+
+    #[test]
+    fn worker_flags_and_health_do_not_mix() {
+        assert!(parse(&["--listen", "127.0.0.1:0", "health"]).is_err());
+        assert!(parse(&["health", "--listen", "127.0.0.1:0"]).is_err());
+    }
 }

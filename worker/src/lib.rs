@@ -6,8 +6,10 @@
 //!   coordinator is away.
 //! - [`serve`]: both, with health and reflection, until a shutdown signal; in-flight
 //!   evaluations finish before it returns.
+//! - [`health::check`]: the client side of the health service, for container probes.
 
 pub mod cli;
+pub mod health;
 mod registration;
 mod scene_cache;
 mod service;

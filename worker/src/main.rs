@@ -1,9 +1,24 @@
 //! `clothfit-worker`: a worker process for a clothfit coordinator.
 
-use clap::Parser;
+use std::process::ExitCode;
 
-fn main() -> anyhow::Result<()> {
-    let args = clothfit_worker::cli::WorkerCommand::parse().args;
-    clothfit_worker::cli::init_logging();
-    clothfit_worker::cli::run(args)
+use clap::Parser;
+use clothfit_worker::cli::{self, WorkerCommand, WorkerSubcommand, DEFAULT_WORKER_URL};
+
+fn main() -> ExitCode {
+    let command = WorkerCommand::parse();
+    let outcome = match command.command {
+        Some(WorkerSubcommand::Health(health)) => cli::health(&health, DEFAULT_WORKER_URL),
+        None => {
+            cli::init_logging();
+            cli::run(command.args)
+        }
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
 }
