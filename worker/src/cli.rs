@@ -39,7 +39,11 @@ pub struct WorkerArgs {
 
 /// `clothfit-worker`'s own argument parser: the worker's flags, or a subcommand.
 #[derive(clap::Parser, Debug)]
-#[command(name = "clothfit-worker", version, args_conflicts_with_subcommands = true)]
+#[command(
+    name = "clothfit-worker",
+    version,
+    args_conflicts_with_subcommands = true
+)]
 pub struct WorkerCommand {
     #[command(subcommand)]
     pub command: Option<WorkerSubcommand>,
@@ -163,7 +167,9 @@ mod tests {
     use super::*;
 
     fn parse(args: &[&str]) -> Result<WorkerCommand, clap::Error> {
-        WorkerCommand::try_parse_from(std::iter::once("clothfit-worker").chain(args.iter().copied()))
+        WorkerCommand::try_parse_from(
+            std::iter::once("clothfit-worker").chain(args.iter().copied()),
+        )
     }
 
     #[test]
@@ -208,7 +214,10 @@ mod tests {
             panic!("not health")
         };
         assert_eq!(h.url.as_deref(), Some("http://w1:50061"));
-        assert_eq!((h.service.as_str(), h.timeout_ms), ("clothfit.v1.Worker", 500));
+        assert_eq!(
+            (h.service.as_str(), h.timeout_ms),
+            ("clothfit.v1.Worker", 500)
+        );
         assert!(parse(&["health", "--timeout-ms", "0"]).is_err());
     }
 

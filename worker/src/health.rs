@@ -49,8 +49,8 @@ fn service_name(service: &str) -> String {
 /// Asks the server at `url` whether `service` (`""`: the server as a whole) is serving;
 /// `Ok` only for `SERVING`. Connecting and the call together take at most `timeout`.
 pub async fn check(url: &str, service: &str, timeout: Duration) -> Result<(), HealthError> {
-    let endpoint = Endpoint::from_shared(url.to_string())
-        .map_err(|source| HealthError::BadUrl {
+    let endpoint =
+        Endpoint::from_shared(url.to_string()).map_err(|source| HealthError::BadUrl {
             url: url.to_string(),
             source,
         })?;
@@ -112,7 +112,10 @@ mod tests {
             .set_service_status("clothfit.test.Up", tonic_health::ServingStatus::Serving)
             .await;
         reporter
-            .set_service_status("clothfit.test.Down", tonic_health::ServingStatus::NotServing)
+            .set_service_status(
+                "clothfit.test.Down",
+                tonic_health::ServingStatus::NotServing,
+            )
             .await;
         tokio::spawn(async move {
             // The reporter must live as long as the server, or statuses are lost.
@@ -192,7 +195,11 @@ mod tests {
             matches!(&silent, Err(HealthError::TimedOut { .. })),
             "{silent:?}"
         );
-        assert!(started.elapsed() < Duration::from_secs(3), "took {:?}", started.elapsed());
+        assert!(
+            started.elapsed() < Duration::from_secs(3),
+            "took {:?}",
+            started.elapsed()
+        );
     }
 
     #[tokio::test]
