@@ -5,7 +5,7 @@
 #   clothfit submit scene/ --coordinator http://127.0.0.1:50051 --watch
 #
 # Compose-spec format (no `version:` key), read by docker-compose 1.27 and later and by
-# `docker compose`. Settings come from the environment (or docker/.env):
+# `docker compose`. Settings come from the environment:
 #
 #   CLOTHFIT_BASE              runtime base image (debian:bookworm-slim; the local one:
 #                              clothfit-base:bookworm, from docker/local-base.sh)
