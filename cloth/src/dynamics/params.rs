@@ -24,6 +24,34 @@ pub struct SimParams {
     /// Largest spring strain (|l/L − 1|) still considered sane; beyond it the simulation is
     /// reported as diverged. Default 4.
     pub max_strain: Real,
+    /// Cloth–cloth contact; `None` (the default) leaves the cloth free to pass through
+    /// itself and runs none of the contact code.
+    pub self_collision: Option<SelfCollisionParams>,
+}
+
+/// Settings of self-collision: proximity repulsion between each particle and the triangles
+/// that do not contain it, after Bridson, Fedkiw and Anderson (2002). Friction between layers
+/// uses the fabric's `friction`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SelfCollisionParams {
+    /// The cloth's collision thickness `h`, m, finite and > 0: layers are kept this far apart.
+    /// Default 5 mm. Raising it keeps layers apart more robustly against fast motion but
+    /// makes folds puffier and finds more pairs; it should stay well below the particle
+    /// spacing, or neighbouring particles a ring apart repel each other.
+    pub thickness: Real,
+}
+
+impl SelfCollisionParams {
+    /// Thickness unless set otherwise, m.
+    pub const DEFAULT_THICKNESS: Real = 0.005;
+}
+
+impl Default for SelfCollisionParams {
+    fn default() -> Self {
+        SelfCollisionParams {
+            thickness: SelfCollisionParams::DEFAULT_THICKNESS,
+        }
+    }
 }
 
 impl Default for SimParams {
@@ -33,6 +61,7 @@ impl Default for SimParams {
             cg_tolerance: 1e-5,
             cg_max_iterations: 200,
             max_strain: 4.0,
+            self_collision: None,
         }
     }
 }

@@ -5,8 +5,10 @@ use super::attractor::Attractor;
 use super::error::{Divergence, SimError};
 use super::multigrid::Multigrid;
 use super::params::{SimParams, Substeps};
+use super::self_collision::SelfCollider;
 use super::springs::SpringSet;
 use super::state::ClothState;
+use super::surface_hit::SurfaceHit;
 use super::system::{AttractionTerm, CgScratch, Constraint, ImplicitSystem};
 
 /// Particles faster than this are taken as a sign of runaway energy, m/s.
@@ -51,6 +53,10 @@ pub struct SimCounters {
     pub unconverged: u64,
     /// Newton iterations beyond the linearised step.
     pub newton_iterations: u64,
+    /// Particle–triangle pairs examined by self-collision (zero when it is off).
+    pub self_collision_pairs: u64,
+    /// Self-collision repulsion impulses applied.
+    pub self_collision_impulses: u64,
 }
 
 /// A mass-spring cloth integrated with implicit Euler (Baraff & Witkin 1998): one linearised
@@ -58,7 +64,9 @@ pub struct SimCounters {
 /// contacts are exact constraints (filtered CG), preconditioned by a geometric-multigrid V-cycle
 /// on grids of 12×12 and more and by Jacobi below. [`Attractor`]s, set per frame with
 /// [`set_attractors`](Simulator::set_attractors), pull points of the surface toward markers or
-/// camera rays; with none set, none of their code runs.
+/// camera rays; with none set, none of their code runs. With
+/// [`SimParams::self_collision`] set, each step ends with cloth–cloth repulsion and friction
+/// (Bridson, Fedkiw and Anderson 2002); without it, none of that code runs either.
 ///
 /// ```
 /// use clothfit_cloth::dynamics::{SimParams, Simulator};
@@ -85,6 +93,8 @@ pub struct Simulator {
     driven: Vec<usize>,
     /// Pulls on the surface for the coming frames; empty unless tracks are in use.
     attractors: Vec<Attractor>,
+    /// Cloth–cloth contact, when the parameters ask for it.
+    collider: Option<SelfCollider>,
     state: ClothState,
     counters: SimCounters,
     scratch: Scratch,
@@ -121,9 +131,12 @@ impl Simulator {
         driven: &[usize],
     ) -> Simulator {
         let area = grid.particle_areas();
-        let mass = area.iter().map(|a| a * fabric.density).collect();
+        let mass: Vec<Real> = area.iter().map(|a| a * fabric.density).collect();
         let state = ClothState::at_rest(grid.flat_positions(&Default::default()));
         let springs = SpringSet::new(grid, fabric);
+        let collider = params
+            .self_collision
+            .map(|p| SelfCollider::new(grid, &mass, &p));
         let scratch = Scratch {
             multigrid: Multigrid::new(grid, fabric),
             ..Scratch::default()
@@ -138,6 +151,7 @@ impl Simulator {
             area,
             driven: driven.to_vec(),
             attractors: Vec::new(),
+            collider,
             state,
             counters: SimCounters::default(),
             scratch,
@@ -196,6 +210,20 @@ impl Simulator {
     /// The attractors in effect.
     pub fn attractors(&self) -> &[Attractor] {
         &self.attractors
+    }
+
+    /// Where the ray from `origin` along `direction` first meets the cloth at its current
+    /// positions, or `None` if it misses (or `direction` is zero or not finite). Attach an
+    /// attractor there with [`SurfaceHit::attractor`], for points tracked without texture
+    /// coordinates.
+    pub fn cast_ray(&self, origin: &Vec3, direction: &Vec3) -> Option<SurfaceHit> {
+        self.cast_rays(&[(*origin, *direction)]).pop().flatten()
+    }
+
+    /// [`cast_ray`](Simulator::cast_ray) for many rays `(origin, direction)`, sharing one
+    /// bounding-volume tree.
+    pub fn cast_rays(&self, rays: &[(Vec3, Vec3)]) -> Vec<Option<SurfaceHit>> {
+        SurfaceHit::cast_all(&self.grid.triangles(), &self.state.positions, rays)
     }
 
     /// Work counters since construction.
@@ -340,6 +368,9 @@ impl Simulator {
             self.release_adhesive_contacts(h);
         }
         self.apply_friction();
+        if self.collider.is_some() {
+            self.collide_self(h);
+        }
         self.integrate(h);
         self.check()?;
         Ok(converged)
@@ -587,6 +618,35 @@ impl Simulator {
             let v = self.state.velocities[i] + dv[i];
             dv[i] = friction(v, mu * normal_impulse / self.mass[i]) - self.state.velocities[i];
         }
+    }
+
+    /// Cloth–cloth repulsion and friction on the step's end velocities `v₀ + Δv`.
+    fn collide_self(&mut self, h: Real) {
+        let Some(collider) = &mut self.collider else {
+            return;
+        };
+        let Scratch { system, dv, xk, .. } = &mut self.scratch;
+        let ClothState {
+            positions: x,
+            velocities: v0,
+            ..
+        } = &self.state;
+        // `xk` is free once the Newton iterations are done: it holds the end velocities here.
+        xk.clear();
+        xk.extend(v0.iter().zip(dv.iter()).map(|(v, d)| v + d));
+        let stats = collider.resolve(
+            x,
+            xk,
+            &system.constraint,
+            |i| x[i].y <= CONTACT_HEIGHT,
+            h,
+            self.fabric.friction,
+        );
+        for ((d, v), v0) in dv.iter_mut().zip(xk.iter()).zip(v0) {
+            *d = v - v0;
+        }
+        self.counters.self_collision_pairs += stats.pairs;
+        self.counters.self_collision_impulses += stats.impulses;
     }
 
     /// `v₁ = v₀ + Δv`, `x₁ = x₀ + h v₁`; particles that went through the ground stop on it.

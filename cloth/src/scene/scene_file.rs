@@ -58,6 +58,12 @@ pub(crate) struct ClothTable {
     pub yaw_deg: Option<Real>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial: Option<InitialMode>,
+    /// Cloth–cloth contact; absent means off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub self_collision: Option<bool>,
+    /// Collision thickness, m; absent means `SelfCollisionParams::DEFAULT_THICKNESS`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thickness: Option<Real>,
 }
 
 /// `initial = "estimate"`: the only value, so that a typo is a parse error naming the variant.

@@ -4,7 +4,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::camera::{Camera, CameraError};
-use crate::dynamics::{SimParams, Substeps};
+use crate::dynamics::{SelfCollisionParams, SimParams, Substeps};
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::{ClothGrid, FabricParam, Pose};
 
@@ -51,7 +51,10 @@ impl SceneFile {
             });
         }
         let free = v.bounds(self.fit.unwrap_or_default().bounds)?;
-        let sim = v.simulation(self.simulation.unwrap_or_default())?;
+        let sim = SimParams {
+            self_collision: v.self_collision(&self.cloth, &grid)?,
+            ..v.simulation(self.simulation.unwrap_or_default())?
+        };
         let driven = v.driven(&grid, self.driven)?;
         let cameras = v.cameras(&grid, &initial, self.cameras)?;
 
@@ -152,6 +155,35 @@ impl Validator<'_> {
         Ok((ClothGrid::new(nu, nv, width, height), initial))
     }
 
+    /// `cloth.self_collision` and `cloth.thickness`. A thickness is checked even with
+    /// self-collision off, so that switching it on later cannot reveal a bad value.
+    fn self_collision(
+        &self,
+        c: &ClothTable,
+        grid: &ClothGrid,
+    ) -> Result<Option<SelfCollisionParams>, SceneError> {
+        let thickness = c
+            .thickness
+            .unwrap_or(SelfCollisionParams::DEFAULT_THICKNESS);
+        if !(thickness.is_finite() && thickness > 0.0) {
+            return Err(self.invalid("cloth.thickness", thickness, "must be finite and > 0"));
+        }
+        // On the flat cloth a particle lies this far from the nearest triangle it is not
+        // part of (across a cell's diagonal); a thicker cloth would repel itself at rest.
+        let (du, dv) = grid.spacing();
+        if thickness >= du * dv / du.hypot(dv) {
+            return Err(self.invalid(
+                "cloth.thickness",
+                thickness,
+                "must be smaller than the flat cloth's distance from a particle to the nearest \
+                 triangle it is not part of (cell width × height / cell diagonal)",
+            ));
+        }
+        Ok(c.self_collision
+            .unwrap_or(false)
+            .then_some(SelfCollisionParams { thickness }))
+    }
+
     fn bounds(&self, table: BTreeMap<String, BoundsTable>) -> Result<Vec<FreeParam>, SceneError> {
         let mut free = Vec::with_capacity(table.len());
         for (name, b) in &table {
@@ -229,6 +261,7 @@ impl Validator<'_> {
             cg_tolerance,
             cg_max_iterations,
             max_strain,
+            ..default
         })
     }
 
@@ -438,6 +471,8 @@ impl From<&Scene> for SceneFile {
                 origin,
                 yaw_deg,
                 initial,
+                self_collision: s.sim.self_collision.map(|_| true),
+                thickness: s.sim.self_collision.map(|p| p.thickness),
             },
             fabric: s.fabric,
             fit: (!bounds.is_empty()).then_some(FitTable { bounds }),

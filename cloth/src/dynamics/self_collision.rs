@@ -1,0 +1,265 @@
+//! Cloth–cloth contact after Bridson, Fedkiw and Anderson (2002), "Robust treatment of
+//! collisions, contact and friction for cloth animation": after each implicit step, impulses
+//! between a particle and a nearby triangle that does not contain it change the step's
+//! velocities so that the pair ends the step no closer than the thickness, spread over the
+//! triangle's corners by the barycentric weights of the closest point, with Coulomb friction
+//! bounded by the normal impulse.
+
+use crate::geometry::{closest_point_weights, Aabb, Bvh};
+use crate::math::{Real, Vec3};
+use crate::model::ClothGrid;
+
+use super::params::SelfCollisionParams;
+use super::system::Constraint;
+
+/// Sweeps over the contacts per step at most. One impulse can push a particle into another
+/// triangle's reach, so the contacts are found again and resolved until none is violated.
+const MAX_PASSES: usize = 12;
+
+/// A pair already closer than the thickness is pushed apart by this fraction of its overlap
+/// per step (Bridson et al.'s 0.1): enough to restore the gap within a few steps without
+/// the jump a full correction would give to a layer pressed flat.
+const OVERLAP_RECOVERY: Real = 0.1;
+
+/// Velocity changes below this, m/s, are rounding; a sweep that makes only such changes ends
+/// the passes.
+const NEGLIGIBLE: Real = 1e-9;
+
+/// Work done by self-collision, for the simulator's counters.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct CollisionStats {
+    /// Particle–triangle pairs examined in the narrow phase.
+    pub pairs: u64,
+    /// Repulsion impulses applied.
+    pub impulses: u64,
+}
+
+/// A particle near a triangle at the step's start.
+#[derive(Clone, Copy, Debug)]
+struct Contact {
+    vertex: u32,
+    corners: [u32; 3],
+    weights: [Real; 3],
+    /// From the closest point toward the particle.
+    normal: Vec3,
+    /// Distance at the step's start, m.
+    distance: Real,
+}
+
+/// The self-collision stage of the simulator: the triangles, their tree and reusable buffers.
+#[derive(Clone, Debug)]
+pub(crate) struct SelfCollider {
+    thickness: Real,
+    triangles: Vec<[u32; 3]>,
+    inv_mass: Vec<Real>,
+    bvh: Bvh,
+    /// Where the step's velocities take each particle.
+    predicted: Vec<Vec3>,
+    /// How each particle may move: driven ones not at all, resting ones not into the ground.
+    freedom: Vec<Constraint>,
+    contacts: Vec<Contact>,
+}
+
+impl SelfCollider {
+    pub fn new(grid: &ClothGrid, mass: &[Real], params: &SelfCollisionParams) -> SelfCollider {
+        SelfCollider {
+            thickness: params.thickness,
+            triangles: grid.triangles(),
+            inv_mass: mass
+                .iter()
+                .map(|&m| if m > 0.0 { 1.0 / m } else { 0.0 })
+                .collect(),
+            bvh: Bvh::default(),
+            predicted: Vec::new(),
+            freedom: Vec::new(),
+            contacts: Vec::new(),
+        }
+    }
+
+    /// Changes the end-of-step velocities `v` of a step of `dt` seconds from positions `x` so
+    /// that no particle ends it closer than the thickness to a triangle it is not part of,
+    /// approaching one, or (if already closer) fails to move away from it. `constraint` is
+    /// the step's solve constraints; `resting` tells particles that lie on the ground. `mu`
+    /// is the Coulomb coefficient between layers.
+    pub fn resolve(
+        &mut self,
+        x: &[Vec3],
+        v: &mut [Vec3],
+        constraint: &[Constraint],
+        resting: impl Fn(usize) -> bool,
+        dt: Real,
+        mu: Real,
+    ) -> CollisionStats {
+        let mut stats = CollisionStats::default();
+        self.freedom.clear();
+        self.freedom
+            .extend(constraint.iter().enumerate().map(|(i, &c)| match c {
+                Constraint::Fixed => Constraint::Fixed,
+                _ if c == Constraint::Ground || resting(i) => Constraint::Ground,
+                _ => Constraint::Free,
+            }));
+        for pass in 0..MAX_PASSES {
+            self.find_contacts(x, v, dt, pass == 0);
+            stats.pairs += self.contacts.len() as u64;
+            let mut changed = false;
+            for k in 0..self.contacts.len() {
+                let contact = self.contacts[k];
+                if self.repel(&contact, v, dt, mu) {
+                    stats.impulses += 1;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        stats
+    }
+
+    /// Fills `contacts` with the pairs whose swept boxes, from `x` to where `v` takes them,
+    /// come within the thickness. The first pass of a step rebuilds the tree (the cloth may
+    /// have folded since the last); later ones refit it.
+    fn find_contacts(&mut self, x: &[Vec3], v: &[Vec3], dt: Real, rebuild: bool) {
+        let h = self.thickness;
+        self.predicted.clear();
+        self.predicted
+            .extend(x.iter().zip(v).map(|(xi, vi)| xi + vi * dt));
+        let (triangles, predicted) = (&self.triangles, &self.predicted);
+        let swept = |k: usize| {
+            let t = &triangles[k];
+            Aabb::around(
+                t.iter()
+                    .flat_map(|&i| [x[i as usize], predicted[i as usize]]),
+            )
+            .inflated(h)
+        };
+        if rebuild || self.bvh.len() != triangles.len() {
+            self.bvh.rebuild_with(triangles.len(), swept);
+        } else {
+            self.bvh.refit_with(swept);
+        }
+        self.contacts.clear();
+        for (p, (xp, yp)) in x.iter().zip(predicted).enumerate() {
+            let vertex = p as u32;
+            let query = Aabb::around([*xp, *yp]);
+            let contacts = &mut self.contacts;
+            self.bvh.for_each_overlap(&query, |k| {
+                let corners = triangles[k];
+                if corners.contains(&vertex) {
+                    return;
+                }
+                let [a, b, c] = corners.map(|i| &x[i as usize]);
+                let weights = closest_point_weights(xp, a, b, c);
+                let offset = xp - (a * weights[0] + b * weights[1] + c * weights[2]);
+                let distance = offset.norm();
+                let normal = if distance > 1e-12 {
+                    offset / distance
+                } else {
+                    // On the triangle: no side to prefer, so keep the side it is heading to.
+                    let n = (b - a).cross(&(c - a));
+                    let vr = v[p] - weights_sum(&corners, &weights, v);
+                    let n = n / n.norm().max(Real::MIN_POSITIVE);
+                    if vr.dot(&n) >= 0.0 {
+                        n
+                    } else {
+                        -n
+                    }
+                };
+                contacts.push(Contact {
+                    vertex,
+                    corners,
+                    weights,
+                    normal,
+                    distance,
+                });
+            });
+        }
+    }
+
+    /// Applies the repulsion and friction impulses of one contact to `v`; returns whether
+    /// it changed anything.
+    fn repel(&self, c: &Contact, v: &mut [Vec3], dt: Real, mu: Real) -> bool {
+        let h = self.thickness;
+        let p = c.vertex as usize;
+        let n = c.normal;
+        let relative = v[p] - weights_sum(&c.corners, &c.weights, v);
+        let vn = relative.dot(&n);
+        // The normal speed that leaves the pair at the thickness (or, when already closer, a
+        // tenth of the way back to it) at the step's end.
+        let gap = c.distance - h;
+        let wanted = if gap < 0.0 {
+            -OVERLAP_RECOVERY * gap / dt
+        } else {
+            -gap / dt
+        };
+        let dvn = wanted - vn;
+        if dvn <= NEGLIGIBLE {
+            return false;
+        }
+        // Relative normal speed gained per unit impulse: the vertex moves along +n, the
+        // corners along −n, each by its inverse mass within what it may do.
+        let response = self.response(c, &n);
+        if response <= 0.0 {
+            return false;
+        }
+        let impulse = dvn / response;
+        self.push(c, v, &(n * impulse));
+        // Friction: the tangential relative velocity loses up to μ times the normal change,
+        // and stops rather than reverses.
+        if mu > 0.0 {
+            let relative = v[p] - weights_sum(&c.corners, &c.weights, v);
+            let tangential = relative - n * relative.dot(&n);
+            let speed = tangential.norm();
+            if speed > NEGLIGIBLE {
+                let t = -tangential / speed;
+                let response = self.response(c, &t);
+                if response > 0.0 {
+                    let slow = (mu * dvn).min(speed);
+                    self.push(c, v, &(t * (slow / response)));
+                }
+            }
+        }
+        true
+    }
+
+    /// Relative speed along `dir` gained by an impulse of 1 N·s along `dir` on the vertex and
+    /// its opposite on the triangle.
+    fn response(&self, c: &Contact, dir: &Vec3) -> Real {
+        let p = c.vertex as usize;
+        let mut r = dir.dot(&self.mobility(p, dir));
+        for (&i, &w) in c.corners.iter().zip(&c.weights) {
+            r -= w * w * dir.dot(&self.mobility(i as usize, &-dir));
+        }
+        r
+    }
+
+    /// Velocity change of particle `i` per unit impulse `j`: zero for driven particles, and
+    /// without the downward part for particles on the ground (the ground takes it).
+    #[inline]
+    fn mobility(&self, i: usize, j: &Vec3) -> Vec3 {
+        let m = self.inv_mass[i];
+        match self.freedom[i] {
+            Constraint::Free => j * m,
+            Constraint::Ground if j.y < 0.0 => Vec3::new(j.x, 0.0, j.z) * m,
+            Constraint::Ground => j * m,
+            Constraint::Fixed => Vec3::zeros(),
+        }
+    }
+
+    /// Applies impulse `j` to the vertex and `−wᵢ j` to the triangle's corners.
+    fn push(&self, c: &Contact, v: &mut [Vec3], j: &Vec3) {
+        let p = c.vertex as usize;
+        v[p] += self.mobility(p, j);
+        for (&i, &w) in c.corners.iter().zip(&c.weights) {
+            v[i as usize] += self.mobility(i as usize, &(-j * w));
+        }
+    }
+}
+
+/// `Σ wᵢ vᵢ` over a triangle's corners.
+#[inline]
+fn weights_sum(corners: &[u32; 3], weights: &[Real; 3], v: &[Vec3]) -> Vec3 {
+    v[corners[0] as usize] * weights[0]
+        + v[corners[1] as usize] * weights[1]
+        + v[corners[2] as usize] * weights[2]
+}
