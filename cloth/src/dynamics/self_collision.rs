@@ -21,6 +21,10 @@ const MAX_PASSES: usize = 12;
 /// the jump a full correction would give to a layer pressed flat.
 const OVERLAP_RECOVERY: Real = 0.1;
 
+/// A contact changes no particle's velocity by more than this times the relative normal
+/// speed it wants; only a triangle levered about a driven corner reaches it.
+const MAX_PUSH: Real = 2.0;
+
 /// Velocity changes below this, m/s, are rounding; a sweep that makes only such changes ends
 /// the passes.
 const NEGLIGIBLE: Real = 1e-9;
@@ -32,6 +36,8 @@ pub(crate) struct CollisionStats {
     pub pairs: u64,
     /// Repulsion impulses applied.
     pub impulses: u64,
+    /// Whether contacts were still violated after the last pass.
+    pub unresolved: bool,
 }
 
 /// A particle near a triangle at the step's start.
@@ -62,9 +68,14 @@ pub(crate) struct SelfCollider {
 
 impl SelfCollider {
     pub fn new(grid: &ClothGrid, mass: &[Real], params: &SelfCollisionParams) -> SelfCollider {
+        SelfCollider::over(grid.triangles(), mass, params)
+    }
+
+    /// A collider for any triangle mesh over particles of masses `mass`.
+    fn over(triangles: Vec<[u32; 3]>, mass: &[Real], params: &SelfCollisionParams) -> SelfCollider {
         SelfCollider {
             thickness: params.thickness,
-            triangles: grid.triangles(),
+            triangles,
             inv_mass: mass
                 .iter()
                 .map(|&m| if m > 0.0 { 1.0 / m } else { 0.0 })
@@ -92,12 +103,29 @@ impl SelfCollider {
     ) -> CollisionStats {
         let mut stats = CollisionStats::default();
         self.freedom.clear();
-        self.freedom
-            .extend(constraint.iter().enumerate().map(|(i, &c)| match c {
-                Constraint::Fixed => Constraint::Fixed,
-                _ if c == Constraint::Ground || resting(i) => Constraint::Ground,
-                _ => Constraint::Free,
-            }));
+        for (i, (&c, (xi, vi))) in constraint
+            .iter()
+            .zip(x.iter().zip(v.iter_mut()))
+            .enumerate()
+        {
+            if c == Constraint::Fixed {
+                self.freedom.push(Constraint::Fixed);
+                continue;
+            }
+            // The integrator stops a particle on the ground that the step would take through
+            // it; do so first, or a layer falling onto a resting one would seem to make room
+            // for whatever falls onto it.
+            let landing = xi.y + dt * vi.y < 0.0;
+            if landing {
+                vi.y = -xi.y / dt;
+            }
+            self.freedom
+                .push(if landing || c == Constraint::Ground || resting(i) {
+                    Constraint::Ground
+                } else {
+                    Constraint::Free
+                });
+        }
         for pass in 0..MAX_PASSES {
             self.find_contacts(x, v, dt, pass == 0);
             stats.pairs += self.contacts.len() as u64;
@@ -112,6 +140,7 @@ impl SelfCollider {
             if !changed {
                 break;
             }
+            stats.unresolved = pass + 1 == MAX_PASSES;
         }
         stats
     }
@@ -202,7 +231,16 @@ impl SelfCollider {
         if response <= 0.0 {
             return false;
         }
-        let impulse = dvn / response;
+        // Near a driven corner the lever can demand a large push of the one free corner;
+        // a bounded push leaves the rest to the next pass and the next step.
+        let largest = c
+            .corners
+            .iter()
+            .zip(&c.weights)
+            .fold(self.mobility(p, &n).norm(), |m, (&i, &w)| {
+                m.max(w * self.mobility(i as usize, &-n).norm())
+            });
+        let impulse = (dvn / response).min(MAX_PUSH * dvn / largest);
         self.push(c, v, &(n * impulse));
         // Friction: the tangential relative velocity loses up to μ times the normal change,
         // and stops rather than reverses.
@@ -233,16 +271,14 @@ impl SelfCollider {
         r
     }
 
-    /// Velocity change of particle `i` per unit impulse `j`: zero for driven particles, and
-    /// without the downward part for particles on the ground (the ground takes it).
+    /// Velocity change of particle `i` per unit impulse `j`: zero for driven particles and
+    /// for particles on the ground pushed down (the ground and its friction take it).
     #[inline]
     fn mobility(&self, i: usize, j: &Vec3) -> Vec3 {
-        let m = self.inv_mass[i];
         match self.freedom[i] {
-            Constraint::Free => j * m,
-            Constraint::Ground if j.y < 0.0 => Vec3::new(j.x, 0.0, j.z) * m,
-            Constraint::Ground => j * m,
-            Constraint::Fixed => Vec3::zeros(),
+            Constraint::Free => j * self.inv_mass[i],
+            Constraint::Ground if j.y >= 0.0 => j * self.inv_mass[i],
+            _ => Vec3::zeros(),
         }
     }
 
@@ -262,4 +298,119 @@ fn weights_sum(corners: &[u32; 3], weights: &[Real; 3], v: &[Vec3]) -> Vec3 {
     v[corners[0] as usize] * weights[0]
         + v[corners[1] as usize] * weights[1]
         + v[corners[2] as usize] * weights[2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT: Real = 0.01;
+    const H: Real = 0.005;
+
+    /// A triangle in y = 0 (particles 0–2) and a particle 3 above its centre at `height`.
+    fn triangle_and_particle(height: Real) -> (SelfCollider, Vec<Vec3>) {
+        let x = vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(0.1, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 0.1),
+            Vec3::new(0.03, height, 0.03),
+        ];
+        let params = SelfCollisionParams { thickness: H };
+        (SelfCollider::over(vec![[0, 1, 2]], &[0.01; 4], &params), x)
+    }
+
+    fn momentum(v: &[Vec3]) -> Vec3 {
+        v.iter().sum::<Vec3>() * 0.01
+    }
+
+    #[test]
+    fn a_falling_particle_stops_at_the_thickness_above_a_resting_triangle() {
+        let (mut c, x) = triangle_and_particle(0.02);
+        let mut v = vec![
+            Vec3::zeros(),
+            Vec3::zeros(),
+            Vec3::zeros(),
+            Vec3::new(0.0, -3.0, 0.0),
+        ];
+        let free = [Constraint::Free; 4];
+        let stats = c.resolve(&x, &mut v, &free, |i| i < 3, DT, 0.0);
+        assert!(stats.impulses >= 1);
+        let end = x[3].y + v[3].y * DT;
+        assert!((end - H).abs() < 1e-12, "ends at {end} m");
+        // The ground takes the triangle's share: it does not move.
+        assert!(v[..3].iter().all(|v| *v == Vec3::zeros()), "{v:?}");
+    }
+
+    #[test]
+    fn free_particles_share_the_impulse_and_keep_their_momentum() {
+        let (mut c, x) = triangle_and_particle(0.01);
+        let mut v = vec![
+            Vec3::new(0.0, 0.5, 0.0),
+            Vec3::new(0.0, 0.5, 0.0),
+            Vec3::new(0.0, 0.5, 0.0),
+            Vec3::new(0.2, -1.0, 0.0),
+        ];
+        let before = momentum(&v);
+        let free = [Constraint::Free; 4];
+        c.resolve(&x, &mut v, &free, |_| false, DT, 0.0);
+        assert!((momentum(&v) - before).norm() < 1e-15, "momentum changed");
+        let w = [0.4, 0.3, 0.3];
+        let surface: Vec3 = (0..3).map(|k| (x[k] + v[k] * DT) * w[k]).sum();
+        let gap = (x[3] + v[3] * DT - surface).y;
+        assert!((gap - H).abs() < 1e-12, "gap {gap}");
+        // Without friction the tangential motion is untouched.
+        assert_eq!(v[3].x, 0.2);
+    }
+
+    #[test]
+    fn friction_slows_sliding_by_at_most_mu_times_the_normal_change() {
+        let (mut c, x) = triangle_and_particle(0.006);
+        let slide = 0.3;
+        let mut v = vec![
+            Vec3::zeros(),
+            Vec3::zeros(),
+            Vec3::zeros(),
+            Vec3::new(slide, -0.2, 0.0),
+        ];
+        let fixed = [
+            Constraint::Fixed,
+            Constraint::Fixed,
+            Constraint::Fixed,
+            Constraint::Free,
+        ];
+        c.resolve(&x, &mut v, &fixed, |_| false, DT, 0.5);
+        // The normal speed changes from −0.2 to −0.1 (the gap of 1 mm closes in the step);
+        // friction takes 0.5 × 0.1 of the sliding speed.
+        assert!((v[3].y + 0.1).abs() < 1e-12, "{}", v[3].y);
+        assert!((v[3].x - (slide - 0.05)).abs() < 1e-12, "{}", v[3].x);
+        // A particle moving away is left alone.
+        let mut away = vec![
+            Vec3::zeros(),
+            Vec3::zeros(),
+            Vec3::zeros(),
+            Vec3::new(slide, 0.2, 0.0),
+        ];
+        let stats = c.resolve(&x, &mut away, &fixed, |_| false, DT, 0.5);
+        assert_eq!(stats.impulses, 0);
+        assert_eq!(away[3], Vec3::new(slide, 0.2, 0.0));
+    }
+
+    #[test]
+    fn a_particle_closer_than_the_thickness_is_eased_out() {
+        let (mut c, x) = triangle_and_particle(0.001);
+        let mut v = vec![Vec3::zeros(); 4];
+        let fixed = [
+            Constraint::Fixed,
+            Constraint::Fixed,
+            Constraint::Fixed,
+            Constraint::Free,
+        ];
+        c.resolve(&x, &mut v, &fixed, |_| false, DT, 0.0);
+        let expected = OVERLAP_RECOVERY * (H - 0.001) / DT;
+        assert!(
+            (v[3].y - expected).abs() < 1e-12,
+            "{} vs {expected}",
+            v[3].y
+        );
+    }
 }

@@ -57,6 +57,8 @@ pub struct SimCounters {
     pub self_collision_pairs: u64,
     /// Self-collision repulsion impulses applied.
     pub self_collision_impulses: u64,
+    /// Steps whose self-collision contacts were still violated after the last sweep.
+    pub self_collision_unresolved: u64,
 }
 
 /// A mass-spring cloth integrated with implicit Euler (Baraff & Witkin 1998): one linearised
@@ -647,6 +649,7 @@ impl Simulator {
         }
         self.counters.self_collision_pairs += stats.pairs;
         self.counters.self_collision_impulses += stats.impulses;
+        self.counters.self_collision_unresolved += u64::from(stats.unresolved);
     }
 
     /// `v₁ = v₀ + Δv`, `x₁ = x₀ + h v₁`; particles that went through the ground stop on it.
