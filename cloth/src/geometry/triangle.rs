@@ -40,7 +40,7 @@ pub fn closest_point_weights(p: &Vec3, a: &Vec3, b: &Vec3, c: &Vec3) -> [Real; 3
         return [0.0, 1.0 - w, w];
     }
     let denom = va + vb + vc;
-    if !(denom > 0.0) {
+    if denom.is_nan() || denom <= 0.0 {
         // Collinear corners with p beside the line: the edge tests above missed only through
         // rounding; the nearest corner is close enough.
         let d = [ap.norm_squared(), bp.norm_squared(), cp.norm_squared()];

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use crate::camera::CameraError;
-use crate::dynamics::{SimParams, Substeps};
+use crate::dynamics::{SelfCollisionParams, SimParams, Substeps};
 use crate::math::Vec3;
 use crate::model::{Fabric, FabricParam, Pose};
 
@@ -706,4 +706,64 @@ mod round_trip {
             prop_assert_eq!(back, scene);
         }
     }
+}
+
+#[test]
+fn self_collision_is_off_by_default_and_thickness_defaults_to_5_mm() {
+    assert_eq!(parse(FIXTURE).expect("valid").sim.self_collision, None);
+    let on = parse(&edit(
+        "yaw_deg = 0.0\n",
+        "yaw_deg = 0.0\nself_collision = true\n",
+    ))
+    .expect("valid");
+    assert_eq!(
+        on.sim.self_collision,
+        Some(SelfCollisionParams { thickness: 0.005 })
+    );
+    let thick = parse(&edit(
+        "yaw_deg = 0.0\n",
+        "yaw_deg = 0.0\nself_collision = true\nthickness = 0.01\n",
+    ))
+    .expect("valid");
+    assert_eq!(
+        thick.sim.self_collision,
+        Some(SelfCollisionParams { thickness: 0.01 })
+    );
+    // A thickness with self-collision off is checked and kept out of the simulation.
+    let off = parse(&edit(
+        "yaw_deg = 0.0\n",
+        "yaw_deg = 0.0\nself_collision = false\nthickness = 0.01\n",
+    ))
+    .expect("valid");
+    assert_eq!(off.sim.self_collision, None);
+}
+
+#[test]
+fn thickness_must_be_finite_positive_and_thinner_than_the_grid() {
+    // The fixture's cells are 0.25 × 0.267 m: 0.18 m from a particle to the nearest triangle
+    // it is not part of.
+    for bad in ["0.0", "-0.001", "nan", "inf", "0.2"] {
+        let text = edit(
+            "yaw_deg = 0.0\n",
+            &format!("yaw_deg = 0.0\nself_collision = true\nthickness = {bad}\n"),
+        );
+        let err = rejected(&text, &["cloth.thickness"]);
+        assert_invalid_value(&err, "cloth.thickness");
+    }
+    let err = rejected(
+        &edit(
+            "yaw_deg = 0.0\n",
+            "yaw_deg = 0.0\nself_collision = \"yes\"\n",
+        ),
+        &["cloth.self_collision"],
+    );
+    assert_parse_error(&err, "cloth.self_collision");
+}
+
+#[test]
+fn self_collision_round_trips() {
+    let mut scene = parse(FIXTURE).expect("valid");
+    scene.sim.self_collision = Some(SelfCollisionParams { thickness: 0.0031 });
+    assert_round_trips(&scene);
+    assert!(scene.to_toml_string().contains("self_collision = true"));
 }
