@@ -6,12 +6,18 @@
 //! `attract`: the cost of attractors, as one frame of that second on the 20×20 grid with no
 //! attractors and with 50 of each law, their markers 1 cm off where the frame takes the cloth,
 //! and with 50 that do not pull (stiffness 0), whose cost is the attractors' bookkeeping alone.
+//!
+//! `self_collision`: the cost of self-collision, as one frame of the full 20×20 lift-corner
+//! clip with it off and on (default 5 mm thickness), from the state the clip reaches with it
+//! on: frame 26, where the corner rises and no layers meet, and frame 85, where the corner is
+//! lowered across the cloth and the layers lie on each other. Prints the contact counters.
 
 use std::hint::black_box;
 use std::time::Duration;
 
 use clothfit_cloth::dynamics::{
-    AttractionLaw, Attractor, AttractorTarget, ClothState, SimError, Simulator,
+    AttractionLaw, Attractor, AttractorTarget, ClothState, SelfCollisionParams, SimError,
+    SimParams, Simulator,
 };
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::Pose;
@@ -203,5 +209,64 @@ fn attract(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, simulate, attract);
+/// Frames (of the 100-frame clip) whose advance the self-collision bench times.
+const COLLISION_FRAMES: [usize; 2] = [26, 85];
+
+fn self_collision(c: &mut Criterion) {
+    let synth = lift_corner(&LiftCornerParams::default()).expect("valid cameras");
+    let dt = 1.0 / synth.scene.fps;
+    let driven: Vec<usize> = synth.scene.driven.iter().map(|d| d.index).collect();
+    let with = |on: bool| SimParams {
+        self_collision: on.then(SelfCollisionParams::default),
+        ..synth.scene.sim
+    };
+    let fresh = |on: bool| {
+        Simulator::new(
+            &synth.scene.grid,
+            &synth.fabric,
+            &with(on),
+            synth.scene.gravity,
+            &driven,
+        )
+    };
+    let mut group = c.benchmark_group("self_collision_20x20_frame");
+    group.sample_size(50);
+    for frame in COLLISION_FRAMES {
+        // The clip with self-collision on up to the frame before, outside timing.
+        let mut sim = fresh(true);
+        for targets in &synth.driven[1..frame] {
+            sim.advance_frame(dt, targets).expect("the clip is stable");
+        }
+        let start = sim.state().clone();
+        let targets = &synth.driven[frame];
+        for on in [false, true] {
+            let mut sim = fresh(on);
+            sim.set_state(&start);
+            sim.advance_frame(dt, targets).expect("stable");
+            let k = sim.counters();
+            eprintln!(
+                "frame {frame}, self-collision {on}: steps {} cg_iterations {} pairs {} impulses {} unresolved steps {}",
+                k.steps,
+                k.cg_iterations,
+                k.self_collision_pairs,
+                k.self_collision_impulses,
+                k.self_collision_unresolved,
+            );
+            let name = format!("frame{frame}_{}", if on { "on" } else { "off" });
+            group.bench_function(BenchmarkId::from_parameter(name), |b| {
+                b.iter(|| {
+                    sim.set_state(&start);
+                    sim.advance_frame(dt, targets).expect("stable");
+                    let last = &sim.state().positions;
+                    assert!((last[driven[0]] - targets[0]).norm() < 1e-9);
+                    assert!(last.iter().all(|p| p.iter().all(|v| v.is_finite())));
+                    black_box(last.len())
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, simulate, attract, self_collision);
 criterion_main!(benches);

@@ -12,9 +12,13 @@ use crate::model::ClothGrid;
 use super::params::SelfCollisionParams;
 use super::system::Constraint;
 
-/// Sweeps over the contacts per step at most. One impulse can push a particle into another
-/// triangle's reach, so the contacts are found again and resolved until none is violated.
-const MAX_PASSES: usize = 12;
+/// Searches for contacts per step at most. Resolving one set of contacts can push a particle
+/// into another triangle's reach, so the contacts are found again until a fresh set needs no
+/// impulse.
+const MAX_ROUNDS: usize = 4;
+
+/// Gauss–Seidel sweeps over one set of contacts at most.
+const MAX_SWEEPS: usize = 8;
 
 /// A pair already closer than the thickness is pushed apart by this fraction of its overlap
 /// per step (Bridson et al.'s 0.1): enough to restore the gap within a few steps without
@@ -59,8 +63,8 @@ pub(crate) struct SelfCollider {
     triangles: Vec<[u32; 3]>,
     inv_mass: Vec<Real>,
     bvh: Bvh,
-    /// Where the step's velocities take each particle.
-    predicted: Vec<Vec3>,
+    /// Each particle's box over the step, widened by half the thickness.
+    swept: Vec<Aabb>,
     /// How each particle may move: driven ones not at all, resting ones not into the ground.
     freedom: Vec<Constraint>,
     contacts: Vec<Contact>,
@@ -68,7 +72,17 @@ pub(crate) struct SelfCollider {
 
 impl SelfCollider {
     pub fn new(grid: &ClothGrid, mass: &[Real], params: &SelfCollisionParams) -> SelfCollider {
-        SelfCollider::over(grid.triangles(), mass, params)
+        let mut collider = SelfCollider::over(grid.triangles(), mass, params);
+        // The tree is built once, on the flat cloth, and only refitted after: a patch that is
+        // compact on the flat grid stays compact however the cloth folds (its springs see to
+        // that), so the split by grid position stays a good one, and a refit costs a tenth
+        // of a rebuild.
+        let flat = grid.flat_positions(&Default::default());
+        let triangles = &collider.triangles;
+        collider.bvh.rebuild_with(triangles.len(), |k| {
+            Aabb::around(triangles[k].map(|i| flat[i as usize]))
+        });
+        collider
     }
 
     /// A collider for any triangle mesh over particles of masses `mass`.
@@ -81,7 +95,7 @@ impl SelfCollider {
                 .map(|&m| if m > 0.0 { 1.0 / m } else { 0.0 })
                 .collect(),
             bvh: Bvh::default(),
-            predicted: Vec::new(),
+            swept: Vec::new(),
             freedom: Vec::new(),
             contacts: Vec::new(),
         }
@@ -126,53 +140,59 @@ impl SelfCollider {
                     Constraint::Free
                 });
         }
-        for pass in 0..MAX_PASSES {
-            self.find_contacts(x, v, dt, pass == 0);
+        for round in 0..MAX_ROUNDS {
+            self.find_contacts(x, v, dt);
             stats.pairs += self.contacts.len() as u64;
-            let mut changed = false;
-            for k in 0..self.contacts.len() {
-                let contact = self.contacts[k];
-                if self.repel(&contact, v, dt, mu) {
-                    stats.impulses += 1;
-                    changed = true;
+            let mut any = false;
+            for _ in 0..MAX_SWEEPS {
+                let mut changed = false;
+                for k in 0..self.contacts.len() {
+                    let contact = self.contacts[k];
+                    if self.repel(&contact, v, dt, mu) {
+                        stats.impulses += 1;
+                        changed = true;
+                    }
+                }
+                any |= changed;
+                if !changed {
+                    break;
                 }
             }
-            if !changed {
+            if !any {
                 break;
             }
-            stats.unresolved = pass + 1 == MAX_PASSES;
+            stats.unresolved = round + 1 == MAX_ROUNDS;
         }
         stats
     }
 
     /// Fills `contacts` with the pairs whose swept boxes, from `x` to where `v` takes them,
-    /// come within the thickness. The first pass of a step rebuilds the tree (the cloth may
-    /// have folded since the last); later ones refit it.
-    fn find_contacts(&mut self, x: &[Vec3], v: &[Vec3], dt: Real, rebuild: bool) {
-        let h = self.thickness;
-        self.predicted.clear();
-        self.predicted
-            .extend(x.iter().zip(v).map(|(xi, vi)| xi + vi * dt));
-        let (triangles, predicted) = (&self.triangles, &self.predicted);
-        let swept = |k: usize| {
-            let t = &triangles[k];
-            Aabb::around(
-                t.iter()
-                    .flat_map(|&i| [x[i as usize], predicted[i as usize]]),
-            )
-            .inflated(h)
+    /// come within the thickness.
+    fn find_contacts(&mut self, x: &[Vec3], v: &[Vec3], dt: Real) {
+        // Each particle's path through the step, widened by half the thickness: a particle and
+        // a triangle can come within the thickness only where their boxes overlap.
+        let half = 0.5 * self.thickness;
+        self.swept.clear();
+        self.swept.extend(
+            x.iter()
+                .zip(v)
+                .map(|(xi, vi)| Aabb::around([*xi, xi + vi * dt]).inflated(half)),
+        );
+        let (triangles, swept) = (&self.triangles, &self.swept);
+        let triangle_box = |k: usize| {
+            let [a, b, c] = triangles[k].map(|i| &swept[i as usize]);
+            a.union(b).union(c)
         };
-        if rebuild || self.bvh.len() != triangles.len() {
-            self.bvh.rebuild_with(triangles.len(), swept);
+        if self.bvh.len() == triangles.len() {
+            self.bvh.refit_with(triangle_box);
         } else {
-            self.bvh.refit_with(swept);
+            self.bvh.rebuild_with(triangles.len(), triangle_box);
         }
         self.contacts.clear();
-        for (p, (xp, yp)) in x.iter().zip(predicted).enumerate() {
+        for (p, (xp, query)) in x.iter().zip(swept).enumerate() {
             let vertex = p as u32;
-            let query = Aabb::around([*xp, *yp]);
             let contacts = &mut self.contacts;
-            self.bvh.for_each_overlap(&query, |k| {
+            self.bvh.for_each_overlap(query, |k| {
                 let corners = triangles[k];
                 if corners.contains(&vertex) {
                     return;
