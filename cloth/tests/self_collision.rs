@@ -94,13 +94,13 @@ fn coplanarity(p: &Vec3, a: &Vec3, b: &Vec3, c: &Vec3) -> Real {
 /// pairs of a particle and a triangle it is not part of where the particle reaches or passes
 /// the triangle's plane at a point inside it. Every pair is tested (no tree), so the count
 /// does not depend on the code under test.
-fn crossings(triangles: &[[u32; 3]], x0: &[Vec3], x1: &[Vec3]) -> usize {
+fn crossings(triangles: &[[u32; 3]], x0: &[Vec3], x1: &[Vec3]) -> Vec<(usize, [u32; 3])> {
     /// Samples per step of the coplanarity function; a sign change is then bisected.
     const SAMPLES: usize = 8;
     let at = |i: usize, s: Real| x0[i] + (x1[i] - x0[i]) * s;
     let swept = |i: usize| Aabb::around([x0[i], x1[i]]);
     let vertex_boxes: Vec<Aabb> = (0..x0.len()).map(swept).collect();
-    let mut count = 0;
+    let mut found = Vec::new();
     for t in triangles {
         let [a, b, c] = t.map(|i| i as usize);
         let tri_box = swept(a).union(&swept(b)).union(&swept(c)).inflated(1e-9);
@@ -133,10 +133,12 @@ fn crossings(triangles: &[[u32; 3]], x0: &[Vec3], x1: &[Vec3]) -> usize {
                 }
                 inside(hi)
             });
-            count += usize::from(crossed);
+            if crossed {
+                found.push((p, *t));
+            }
         }
     }
-    count
+    found
 }
 
 /// What a fold did.
@@ -165,7 +167,7 @@ fn fold(n: usize, self_collision: Option<SelfCollisionParams>) -> FoldReport {
     let (mut total, mut steps, mut max_speed, mut max_energy) = (0, 0, 0.0 as Real, Real::MIN);
     run_fold(&mut sim, |before, s| {
         let x = &s.state().positions;
-        let c = crossings(&triangles, before, x);
+        let c = crossings(&triangles, before, x).len();
         total += c;
         steps += usize::from(c > 0);
         let speed = s
@@ -302,5 +304,55 @@ fn the_fold_with_self_collision_is_stable() {
         on.final_speed < 0.1,
         "still moving at {} m/s",
         on.final_speed
+    );
+}
+
+/// The lift-corner preset lowers its corner across the cloth. Its driven corner lands on the
+/// lower layer, which no contact can move it off, so a few crossings there remain; every other
+/// crossing is gone.
+#[test]
+fn the_lift_corner_preset_crosses_itself_far_less_with_self_collision() {
+    let synth = lift_corner(&LiftCornerParams::default()).expect("valid cameras");
+    let run = |self_collision| {
+        let params = SimParams {
+            substeps: Substeps::Fixed(1),
+            self_collision,
+            ..synth.scene.sim
+        };
+        let driven: Vec<usize> = synth.scene.driven.iter().map(|d| d.index).collect();
+        let mut sim = Simulator::new(
+            &synth.scene.grid,
+            &synth.fabric,
+            &params,
+            synth.scene.gravity,
+            &driven,
+        );
+        let triangles = sim.grid().triangles();
+        let dt = 1.0 / (synth.scene.fps * STEPS_PER_FRAME as Real);
+        let mut found = Vec::new();
+        for frame in synth.driven.windows(2) {
+            let (a, b) = (frame[0][0], frame[1][0]);
+            for k in 1..=STEPS_PER_FRAME {
+                let before = sim.state().positions.clone();
+                let s = k as Real / STEPS_PER_FRAME as Real;
+                sim.advance_frame(dt, &[a + (b - a) * s])
+                    .expect("the preset is stable");
+                found.extend(crossings(&triangles, &before, &sim.state().positions));
+            }
+        }
+        found
+    };
+    let (off, on) = (run(None), run(Some(SelfCollisionParams::default())));
+    println!(
+        "lift-corner crossings: {} without self-collision, {} with: {on:?}",
+        off.len(),
+        on.len()
+    );
+    assert!(off.len() >= 20, "only {} crossings without", off.len());
+    assert!(on.len() <= 4, "{} crossings with self-collision", on.len());
+    // The driven corner is particle 0.
+    assert!(
+        on.iter().all(|(p, t)| *p == 0 || t.contains(&0)),
+        "crossings away from the driven corner: {on:?}"
     );
 }
