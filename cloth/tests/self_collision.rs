@@ -356,3 +356,27 @@ fn the_lift_corner_preset_crosses_itself_far_less_with_self_collision() {
         "crossings away from the driven corner: {on:?}"
     );
 }
+
+/// While the cloth is lifted and no layers meet, self-collision finds candidate pairs but
+/// gives no impulse, and the run is bit for bit the run without it.
+#[test]
+fn self_collision_without_contacts_changes_nothing() {
+    let states = [None, Some(SelfCollisionParams::default())].map(|self_collision| {
+        let params = SimParams {
+            self_collision,
+            ..SimParams::default()
+        };
+        let mut sim = fold_simulator(20, &params);
+        let dt = 1.0 / (FPS * STEPS_PER_FRAME as Real);
+        // The first 1.6 s: lifting and carrying, the cloth hanging free.
+        for k in 1..=40 * STEPS_PER_FRAME {
+            sim.advance_frame(dt, &fold_corners(k as Real * dt))
+                .expect("stable");
+        }
+        (fingerprint(sim.state()), sim.counters())
+    });
+    let (off, on) = (&states[0], &states[1]);
+    assert!(on.1.self_collision_pairs > 0, "no candidates examined");
+    assert_eq!(on.1.self_collision_impulses, 0);
+    assert_eq!(off.0, on.0, "{:#x} with, {:#x} without", on.0, off.0);
+}

@@ -67,6 +67,9 @@ pub(crate) struct SelfCollider {
     swept: Vec<Aabb>,
     /// How each particle may move: driven ones not at all, resting ones not into the ground.
     freedom: Vec<Constraint>,
+    /// The least vertical velocity each particle can end the step with: the integrator stops
+    /// a particle on the ground that the step would take through it.
+    floor: Vec<Real>,
     contacts: Vec<Contact>,
 }
 
@@ -97,6 +100,7 @@ impl SelfCollider {
             bvh: Bvh::default(),
             swept: Vec::new(),
             freedom: Vec::new(),
+            floor: Vec::new(),
             contacts: Vec::new(),
         }
     }
@@ -117,22 +121,19 @@ impl SelfCollider {
     ) -> CollisionStats {
         let mut stats = CollisionStats::default();
         self.freedom.clear();
-        for (i, (&c, (xi, vi))) in constraint
-            .iter()
-            .zip(x.iter().zip(v.iter_mut()))
-            .enumerate()
-        {
+        self.floor.clear();
+        for (i, (&c, (xi, vi))) in constraint.iter().zip(x.iter().zip(v.iter())).enumerate() {
             if c == Constraint::Fixed {
                 self.freedom.push(Constraint::Fixed);
+                self.floor.push(Real::NEG_INFINITY);
                 continue;
             }
-            // The integrator stops a particle on the ground that the step would take through
-            // it; do so first, or a layer falling onto a resting one would seem to make room
-            // for whatever falls onto it.
-            let landing = xi.y + dt * vi.y < 0.0;
-            if landing {
-                vi.y = -xi.y / dt;
-            }
+            // Contacts see a particle that the step takes into the ground stopped on it, as
+            // the integrator will stop it; else a layer falling onto a resting one would seem
+            // to make room for whatever falls onto it.
+            let floor = -xi.y / dt;
+            self.floor.push(floor);
+            let landing = vi.y < floor;
             self.freedom
                 .push(if landing || c == Constraint::Ground || resting(i) {
                     Constraint::Ground
@@ -191,7 +192,7 @@ impl SelfCollider {
         self.contacts.clear();
         for (p, (xp, query)) in x.iter().zip(swept).enumerate() {
             let vertex = p as u32;
-            let contacts = &mut self.contacts;
+            let (contacts, floor) = (&mut self.contacts, &self.floor);
             self.bvh.for_each_overlap(query, |k| {
                 let corners = triangles[k];
                 if corners.contains(&vertex) {
@@ -206,7 +207,7 @@ impl SelfCollider {
                 } else {
                     // On the triangle: no side to prefer, so keep the side it is heading to.
                     let n = (b - a).cross(&(c - a));
-                    let vr = v[p] - weights_sum(&corners, &weights, v);
+                    let vr = relative_velocity(floor, p, &corners, &weights, v);
                     let n = n / n.norm().max(Real::MIN_POSITIVE);
                     if vr.dot(&n) >= 0.0 {
                         n
@@ -231,7 +232,7 @@ impl SelfCollider {
         let h = self.thickness;
         let p = c.vertex as usize;
         let n = c.normal;
-        let relative = v[p] - weights_sum(&c.corners, &c.weights, v);
+        let relative = relative_velocity(&self.floor, p, &c.corners, &c.weights, v);
         let vn = relative.dot(&n);
         // The normal speed that leaves the pair at the thickness (or, when already closer, a
         // tenth of the way back to it) at the step's end.
@@ -265,7 +266,7 @@ impl SelfCollider {
         // Friction: the tangential relative velocity loses up to μ times the normal change,
         // and stops rather than reverses.
         if mu > 0.0 {
-            let relative = v[p] - weights_sum(&c.corners, &c.weights, v);
+            let relative = relative_velocity(&self.floor, p, &c.corners, &c.weights, v);
             let tangential = relative - n * relative.dot(&n);
             let speed = tangential.norm();
             if speed > NEGLIGIBLE {
@@ -305,19 +306,47 @@ impl SelfCollider {
     /// Applies impulse `j` to the vertex and `−wᵢ j` to the triangle's corners.
     fn push(&self, c: &Contact, v: &mut [Vec3], j: &Vec3) {
         let p = c.vertex as usize;
-        v[p] += self.mobility(p, j);
+        self.accelerate(p, v, &self.mobility(p, j));
         for (&i, &w) in c.corners.iter().zip(&c.weights) {
-            v[i as usize] += self.mobility(i as usize, &(-j * w));
+            self.accelerate(i as usize, v, &self.mobility(i as usize, &(-j * w)));
         }
+    }
+
+    /// Adds `dv` to particle `i`'s velocity as the step will end it: a lift of a particle
+    /// headed into the ground starts from where the ground stops it.
+    #[inline]
+    fn accelerate(&self, i: usize, v: &mut [Vec3], dv: &Vec3) {
+        let u = &mut v[i];
+        if dv.y > 0.0 && u.y < self.floor[i] {
+            u.y = self.floor[i];
+        }
+        *u += dv;
     }
 }
 
-/// `Σ wᵢ vᵢ` over a triangle's corners.
+/// Particle `i`'s velocity as the step will end it: no faster into the ground than reaches
+/// it (`floor`, per particle, is the least vertical velocity it can end with).
 #[inline]
-fn weights_sum(corners: &[u32; 3], weights: &[Real; 3], v: &[Vec3]) -> Vec3 {
-    v[corners[0] as usize] * weights[0]
-        + v[corners[1] as usize] * weights[1]
-        + v[corners[2] as usize] * weights[2]
+fn velocity(floor: &[Real], i: usize, v: &[Vec3]) -> Vec3 {
+    let u = v[i];
+    Vec3::new(u.x, u.y.max(floor[i]), u.z)
+}
+
+/// The velocity of particle `p` relative to the point `Σ wᵢ xᵢ` of triangle `corners`.
+#[inline]
+fn relative_velocity(
+    floor: &[Real],
+    p: usize,
+    corners: &[u32; 3],
+    weights: &[Real; 3],
+    v: &[Vec3],
+) -> Vec3 {
+    corners
+        .iter()
+        .zip(weights)
+        .fold(velocity(floor, p, v), |r, (&i, &w)| {
+            r - velocity(floor, i as usize, v) * w
+        })
 }
 
 #[cfg(test)]

@@ -644,8 +644,11 @@ impl Simulator {
             h,
             self.fabric.friction,
         );
+        // Only where an impulse acted, so that a step without contacts keeps its Δv bit for bit.
         for ((d, v), v0) in dv.iter_mut().zip(xk.iter()).zip(v0) {
-            *d = v - v0;
+            if *v != v0 + *d {
+                *d = v - v0;
+            }
         }
         self.counters.self_collision_pairs += stats.pairs;
         self.counters.self_collision_impulses += stats.impulses;
