@@ -15,11 +15,7 @@ pub struct Cli {
     pub log_format: LogFormat,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum LogFormat {
-    Text,
-    Json,
-}
+pub use clothfit_worker::cli::LogFormat;
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -83,6 +79,19 @@ pub struct CoordinatorArgs {
     /// Largest gRPC message accepted or sent, MiB (a submitted scene travels in one).
     #[arg(long, default_value_t = 256)]
     pub max_message_mib: usize,
+    /// Largest submitted scene (silhouettes + files + scene.toml), MiB; at most
+    /// --max-message-mib. Bigger scenes are refused with ResourceExhausted.
+    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_scene_mib: u64,
+    /// Most unfinished jobs at once; further submissions are refused with ResourceExhausted.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_jobs: u32,
+    /// Most candidates one job keeps queued for the workers; the job waits for room beyond.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_queued: u32,
+    /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks a free port).
+    #[arg(long)]
+    pub metrics_listen: Option<std::net::SocketAddr>,
 }
 
 #[derive(Debug, Args)]
@@ -160,6 +169,28 @@ pub enum BenchCommand {
     /// Measure the distributed fit: evaluations per second with 1, 2, … in-process workers
     /// behind a loopback coordinator, and the share of time lost to RPC and serialisation.
     Service(BenchServiceArgs),
+    /// Load the service: submit many small jobs at once to a coordinator process with worker
+    /// processes on loopback, and report throughput and the coordinator's peak memory.
+    Load(BenchLoadArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchLoadArgs {
+    /// Jobs submitted at once.
+    #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub jobs: u32,
+    /// Worker processes (one thread each).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub workers: u32,
+    /// Particles along each side of the cloth.
+    #[arg(long, default_value_t = 8)]
+    pub resolution: usize,
+    /// Frames of the clip each job fits.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
+    pub frames: u32,
+    /// Most fabric candidates each job evaluates.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(1..))]
+    pub evaluations: u32,
 }
 
 #[derive(Debug, Args)]
@@ -440,6 +471,61 @@ mod tests {
             (b.sweep, b.resolutions, b.substeps),
             (true, vec![6, 10], vec![1])
         );
+    }
+
+    #[test]
+    fn coordinator_limits_and_metrics_flags() {
+        let Command::Coordinator(c) = parse(&["coordinator", "--data", "d"]).unwrap().command
+        else {
+            panic!("not coordinator")
+        };
+        assert_eq!((c.max_scene_mib, c.max_jobs, c.max_queued), (128, 64, 64));
+        assert_eq!(c.metrics_listen, None);
+        let cli = parse(&[
+            "coordinator",
+            "--data",
+            "d",
+            "--max-scene-mib",
+            "8",
+            "--max-jobs",
+            "2",
+            "--max-queued",
+            "3",
+            "--metrics-listen",
+            "127.0.0.1:0",
+        ]);
+        let Command::Coordinator(c) = cli.unwrap().command else {
+            panic!("not coordinator")
+        };
+        assert_eq!((c.max_scene_mib, c.max_jobs, c.max_queued), (8, 2, 3));
+        assert_eq!(c.metrics_listen, Some("127.0.0.1:0".parse().unwrap()));
+        for bad in [
+            ["--max-jobs", "0"],
+            ["--max-queued", "0"],
+            ["--max-scene-mib", "0"],
+            ["--metrics-listen", "localhost"],
+        ] {
+            assert!(parse(&["coordinator", "--data", "d", bad[0], bad[1]]).is_err());
+        }
+    }
+
+    #[test]
+    fn bench_load_flags() {
+        let Command::Bench(BenchCommand::Load(b)) = parse(&["bench", "load"]).unwrap().command
+        else {
+            panic!("not bench load")
+        };
+        assert_eq!(
+            (b.jobs, b.workers, b.resolution, b.frames, b.evaluations),
+            (50, 4, 8, 5, 4)
+        );
+        let cli = parse(&["bench", "load", "--jobs", "3", "--workers", "1"]);
+        let Command::Bench(BenchCommand::Load(b)) = cli.unwrap().command else {
+            panic!("not bench load")
+        };
+        assert_eq!((b.jobs, b.workers), (3, 1));
+        assert!(parse(&["bench", "load", "--jobs", "0"]).is_err());
+        assert!(parse(&["bench", "load", "--evaluations", "0"]).is_err());
     }
 
     #[test]

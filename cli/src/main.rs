@@ -11,10 +11,8 @@ mod run_writer;
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use tracing_subscriber::EnvFilter;
-
 use args::{BenchCommand, Cli, Command, LogFormat};
+use clap::Parser;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -31,6 +29,7 @@ fn main() -> ExitCode {
         Command::Fit(a) => commands::fit::run(a),
         Command::Bench(BenchCommand::Fit(a)) => commands::bench::run_fit(a),
         Command::Bench(BenchCommand::Service(a)) => commands::bench_service::run(a),
+        Command::Bench(BenchCommand::Load(a)) => commands::bench_load::run(a),
         Command::Coordinator(a) => commands::service::run_coordinator(a),
         Command::Worker(a) => clothfit_worker::cli::run(a.clone()),
         Command::Submit(a) => commands::service::submit(a),
@@ -55,12 +54,5 @@ fn init_logging(format: LogFormat, embedded_service: bool) {
     } else {
         "info"
     };
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default));
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr);
-    match format {
-        LogFormat::Text => builder.init(),
-        LogFormat::Json => builder.json().init(),
-    }
+    clothfit_worker::cli::init_logging(format, default);
 }

@@ -19,10 +19,13 @@ pub struct Process {
     child: Child,
     /// Where it listens (`host:port`).
     pub addr: String,
+    /// Where it serves metrics (`host:port`), when started with `--metrics-listen`.
+    pub metrics: Option<String>,
 }
 
 impl Process {
-    /// Starts `clothfit ARGS…` and waits for its `listening on` line; stderr goes to `log`.
+    /// Starts `clothfit ARGS…` and waits for its `listening on` line (taking a `metrics on`
+    /// line printed before it); stderr goes to `log`.
     pub fn start(args: &[&str], log: &Path) -> Process {
         let stderr = File::create(log).expect("log file");
         let mut child = Command::new(clothfit_bin())
@@ -37,20 +40,34 @@ impl Process {
         let (tx, rx) = mpsc::channel();
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Some(addr) = line.strip_prefix("metrics on ") {
+                    let _ = tx.send((false, addr.trim().to_string()));
+                }
                 if let Some(addr) = line.strip_prefix("listening on ") {
-                    let _ = tx.send(addr.trim().to_string());
+                    let _ = tx.send((true, addr.trim().to_string()));
                 }
             }
         });
-        let addr = rx
-            .recv_timeout(Duration::from_secs(60))
-            .unwrap_or_else(|_| {
-                panic!(
-                    "clothfit {args:?} did not start:\n{}",
-                    std::fs::read_to_string(log).unwrap_or_default()
-                )
-            });
-        Process { child, addr }
+        let mut metrics = None;
+        loop {
+            let (listening, addr) = rx
+                .recv_timeout(Duration::from_secs(60))
+                .unwrap_or_else(|_| {
+                    panic!(
+                        "clothfit {args:?} did not start:\n{}",
+                        std::fs::read_to_string(log).unwrap_or_default()
+                    )
+                });
+            if !listening {
+                metrics = Some(addr);
+                continue;
+            }
+            return Process {
+                child,
+                addr,
+                metrics,
+            };
+        }
     }
 
     pub fn pid(&self) -> u32 {

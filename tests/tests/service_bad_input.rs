@@ -246,6 +246,7 @@ impl Coordinator {
                 max_message_bytes,
                 ..DispatchConfig::default()
             },
+            ..CoordinatorOptions::default()
         };
         let service = CoordinatorService::start(&options).expect("starting the coordinator");
         let server = service.clone();

@@ -3,7 +3,7 @@
 use std::net::SocketAddr;
 
 use anyhow::Context;
-use clap::Args;
+use clap::{Args, ValueEnum};
 use tracing::info;
 
 use crate::{serve, WorkerOptions, WorkerService};
@@ -38,16 +38,31 @@ pub struct WorkerArgs {
 pub struct WorkerCommand {
     #[command(flatten)]
     pub args: WorkerArgs,
+    /// Log format on stderr (levels via RUST_LOG, default info).
+    #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
 }
 
-/// Logs to stderr, filtered by `RUST_LOG` (default `info`).
-pub fn init_logging() {
+/// How log lines are written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    /// One human-readable line per event, with its spans' fields.
+    Text,
+    /// One JSON object per line, with the event's spans and their fields (`job`, `worker`).
+    Json,
+}
+
+/// Logs to stderr in `format`, filtered by `RUST_LOG` (default `default_filter`).
+pub fn init_logging(format: LogFormat, default_filter: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
+    let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
+        .with_writer(std::io::stderr);
+    let _ = match format {
+        LogFormat::Text => builder.try_init(),
+        LogFormat::Json => builder.json().try_init(),
+    };
 }
 
 /// Runs the worker until SIGTERM or Ctrl-C; work in flight finishes first.
@@ -109,4 +124,24 @@ pub async fn shutdown_signal() {
         () = term => {},
     }
     info!("shutting down: finishing work in flight");
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[test]
+    fn log_format_defaults_to_text_and_takes_json() {
+        let parse = |args: &[&str]| {
+            WorkerCommand::try_parse_from(
+                std::iter::once("clothfit-worker").chain(args.iter().copied()),
+            )
+        };
+        assert_eq!(parse(&[]).expect("parses").log_format, LogFormat::Text);
+        let json = parse(&["--log-format", "json"]).expect("parses");
+        assert_eq!(json.log_format, LogFormat::Json);
+        assert!(parse(&["--log-format", "xml"]).is_err());
+    }
 }

@@ -3,7 +3,7 @@
 use clap::Parser;
 
 fn main() -> anyhow::Result<()> {
-    let args = clothfit_worker::cli::WorkerCommand::parse().args;
-    clothfit_worker::cli::init_logging();
-    clothfit_worker::cli::run(args)
+    let command = clothfit_worker::cli::WorkerCommand::parse();
+    clothfit_worker::cli::init_logging(command.log_format, "info");
+    clothfit_worker::cli::run(command.args)
 }

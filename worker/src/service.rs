@@ -5,14 +5,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use clothfit_coordinator::fit::{fit_frames, TrialOutcome};
-use clothfit_coordinator::service::{decode_scene, wire};
+use clothfit_coordinator::service::{decode_scene, wire, JOB_HEADER, WORKER_HEADER};
 use clothfit_proto::worker_server::{Worker, WorkerServer};
 use clothfit_proto::{self as pb, scene_id};
 use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
 use tokio_stream::wrappers::TcpListenerStream;
 use tonic::{Request, Response, Status};
-use tracing::{debug, info};
+use tracing::{debug, info, info_span, Instrument, Span};
 
 use crate::scene_cache::{LoadedScene, SceneCache};
 
@@ -59,6 +59,18 @@ impl WorkerService {
     }
 }
 
+/// A span for one call, with the job and the worker id the coordinator tagged it with.
+fn call_span(name: &'static str, metadata: &tonic::metadata::MetadataMap) -> Span {
+    let tag = |key: &str| {
+        metadata
+            .get(key)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("-")
+            .to_string()
+    };
+    info_span!("call", call = name, job = %tag(JOB_HEADER), worker = %tag(WORKER_HEADER))
+}
+
 /// Sets the flag when dropped: a call the client gave up on stops its simulations.
 struct CancelOnDrop(Arc<AtomicBool>);
 
@@ -74,6 +86,7 @@ impl Worker for WorkerService {
         &self,
         request: Request<pb::LoadSceneRequest>,
     ) -> Result<Response<pb::LoadSceneResponse>, Status> {
+        let span = call_span("load_scene", request.metadata());
         let bundle = request
             .into_inner()
             .scene
@@ -85,7 +98,7 @@ impl Worker for WorkerService {
                 .map_err(|e| Status::internal(e.to_string()))??;
             self.scenes
                 .insert(id.clone(), Arc::new(LoadedScene::new(data)));
-            info!(scene = %id, "scene loaded");
+            span.in_scope(|| info!(scene = %id, "scene loaded"));
         }
         Ok(Response::new(pb::LoadSceneResponse { scene_id: id }))
     }
@@ -94,6 +107,7 @@ impl Worker for WorkerService {
         &self,
         request: Request<pb::EvaluateRequest>,
     ) -> Result<Response<pb::EvaluateResponse>, Status> {
+        let span = call_span("evaluate", request.metadata());
         let request = request.into_inner();
         let scene = self.scenes.get(&request.scene_id).ok_or_else(|| {
             Status::failed_precondition(format!(
@@ -130,13 +144,16 @@ impl Worker for WorkerService {
                 Arc::clone(&cancel),
                 Arc::clone(&self.slots),
             );
+            let span = span.clone();
             async move {
                 let _slot = slots
                     .acquire_owned()
                     .await
                     .map_err(|_| Status::unavailable("the worker is shutting down"))?;
                 let started = std::time::Instant::now();
+                let current = Span::current();
                 let outcome = tokio::task::spawn_blocking(move || {
+                    let _span = current.entered();
                     let fit = fit_frames(
                         &scene.data.scene,
                         &scene.observations,
@@ -156,6 +173,7 @@ impl Worker for WorkerService {
                 result.seconds = started.elapsed().as_secs_f64();
                 Ok::<_, Status>(result)
             }
+            .instrument(span)
         });
         let results = futures::future::join_all(runs)
             .await

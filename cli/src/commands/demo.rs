@@ -92,7 +92,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     Ok(())
 }
 
-fn path_arg(path: &Path) -> Result<String> {
+pub(crate) fn path_arg(path: &Path) -> Result<String> {
     path.to_str()
         .map(str::to_string)
         .with_context(|| format!("{} is not valid UTF-8", path.display()))
@@ -100,14 +100,14 @@ fn path_arg(path: &Path) -> Result<String> {
 
 /// The processes the demo started; all are stopped when it ends, however it ends.
 #[derive(Default)]
-struct Processes {
+pub(crate) struct Processes {
     children: Vec<(String, Child)>,
 }
 
 impl Processes {
     /// Starts this executable with `args`, logging to `logs/<name>.log`, and waits for its
     /// "listening on ADDR" line; returns ADDR.
-    fn start(&mut self, name: &str, args: &[&str], logs: &Path) -> Result<String> {
+    pub(crate) fn start(&mut self, name: &str, args: &[&str], logs: &Path) -> Result<String> {
         let exe = std::env::current_exe().context("finding the clothfit executable")?;
         let log: PathBuf = logs.join(format!("{name}.log"));
         let stderr = File::create(&log).with_context(|| format!("creating {}", log.display()))?;
@@ -138,6 +138,16 @@ impl Processes {
                 log.display()
             )
         })
+    }
+}
+
+impl Processes {
+    /// The process id of the process started as `name`.
+    pub(crate) fn pid(&self, name: &str) -> Option<u32> {
+        self.children
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c.id())
     }
 }
 

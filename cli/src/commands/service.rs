@@ -7,8 +7,8 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clothfit_cloth::scene::InitialPose;
 use clothfit_coordinator::service::{
-    decode_scene, fit_outcome, is_finished, state_name, CoordinatorOptions, CoordinatorService,
-    DispatchConfig, Dispatcher,
+    decode_scene, fit_outcome, is_finished, serve_metrics, state_name, CoordinatorOptions,
+    CoordinatorService, DispatchConfig, Dispatcher, Limits,
 };
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::{self as pb, bundle_from_dir};
@@ -53,6 +53,13 @@ pub fn run_coordinator(args: &CoordinatorArgs) -> Result<()> {
         args.eval_deadline_s.is_finite() && args.eval_deadline_s > 0.0,
         "--eval-deadline-s must be a positive number of seconds"
     );
+    // A scene travels in one message: a bigger scene limit could never be reached.
+    anyhow::ensure!(
+        args.max_scene_mib <= args.max_message_mib as u64,
+        "--max-scene-mib {} is over --max-message-mib {}: raise the message limit too",
+        args.max_scene_mib,
+        args.max_message_mib
+    );
     let options = CoordinatorOptions {
         data: Some(args.data.clone()),
         dispatch: DispatchConfig {
@@ -61,6 +68,11 @@ pub fn run_coordinator(args: &CoordinatorArgs) -> Result<()> {
             eval_deadline: Duration::from_secs_f64(args.eval_deadline_s),
             max_message_bytes: args.max_message_mib << 20,
         },
+        limits: Limits {
+            max_scene_bytes: args.max_scene_mib << 20,
+            max_jobs: args.max_jobs as usize,
+            max_queued: args.max_queued as usize,
+        },
     };
     runtime()?.block_on(async {
         let listener = tokio::net::TcpListener::bind(args.listen)
@@ -68,6 +80,20 @@ pub fn run_coordinator(args: &CoordinatorArgs) -> Result<()> {
             .with_context(|| format!("--listen {}: cannot bind", args.listen))?;
         let addr = listener.local_addr()?;
         let service = CoordinatorService::start(&options).context("starting the coordinator")?;
+        if let Some(metrics_addr) = args.metrics_listen {
+            let metrics = tokio::net::TcpListener::bind(metrics_addr)
+                .await
+                .with_context(|| format!("--metrics-listen {metrics_addr}: cannot bind"))?;
+            // Launchers read the chosen port from this line, as from the one below.
+            println!("metrics on {}", metrics.local_addr()?);
+            let service = service.clone();
+            tokio::spawn(async move {
+                // Stops with the runtime, when the coordinator does.
+                if let Err(e) = serve_metrics(service, metrics, std::future::pending()).await {
+                    warn!("the metrics endpoint stopped: {e}");
+                }
+            });
+        }
         // Launchers read the chosen port from this line.
         println!("listening on {addr}");
         service
@@ -347,11 +373,8 @@ impl LocalCluster {
                 let _ = stopped.wait_for(|s| *s).await;
             }
         };
-        let service = CoordinatorService::start(&CoordinatorOptions {
-            data: None,
-            dispatch: DispatchConfig::default(),
-        })
-        .context("starting the coordinator")?;
+        let service = CoordinatorService::start(&CoordinatorOptions::default())
+            .context("starting the coordinator")?;
         let pool = service.pool().clone();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let url = format!("http://{}", listener.local_addr()?);

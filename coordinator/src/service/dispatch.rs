@@ -8,14 +8,16 @@ use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use tokio::sync::oneshot;
+use tokio::sync::{oneshot, OwnedSemaphorePermit, Semaphore};
 use tokio::task::AbortHandle;
 use tonic::transport::{Channel, Endpoint};
 use tonic::Code;
-use tracing::{debug, info, warn};
+use tracing::{debug, info, info_span, warn, Instrument};
 
 use clothfit_proto::worker_client::WorkerClient;
 use clothfit_proto::{self as pb};
+
+use super::metrics::{DispatchMetrics, Outcome};
 
 /// Timing of the pool.
 #[derive(Clone, Debug)]
@@ -51,6 +53,8 @@ struct Ticket {
     request: Arc<pb::EvaluateRequest>,
     reply: oneshot::Sender<pb::CandidateResult>,
     attempts: u32,
+    /// The job's queue slot (`--max-queued`), held while the candidate waits for a worker.
+    slot: Option<OwnedSemaphorePermit>,
 }
 
 struct WorkerEntry {
@@ -83,6 +87,7 @@ struct State {
     /// The job served last, for round-robin.
     last_job: Option<String>,
     next_ticket: u64,
+    metrics: DispatchMetrics,
 }
 
 /// A snapshot of one worker, for listings and tests.
@@ -218,6 +223,16 @@ impl Dispatcher {
         self.lock().stats
     }
 
+    /// The pool's evaluation counters (shared, not a copy).
+    pub fn metrics(&self) -> DispatchMetrics {
+        self.lock().metrics.clone()
+    }
+
+    /// Candidates waiting for a worker, over every job.
+    pub fn queued(&self) -> usize {
+        self.lock().queues.values().map(VecDeque::len).sum()
+    }
+
     pub fn workers(&self) -> Vec<WorkerInfo> {
         self.lock()
             .workers
@@ -234,6 +249,29 @@ impl Dispatcher {
 
     /// Queues one candidate of `job`.
     pub fn submit(&self, job: &str, request: pb::EvaluateRequest) -> Submission {
+        self.enqueue(job, request, None)
+    }
+
+    /// Queues one candidate of `job` once the job has a free slot in `room`, so that a job
+    /// keeps at most `room`'s permits of candidates queued; the slot frees when the candidate
+    /// starts on a worker or is withdrawn.
+    pub async fn submit_within(
+        &self,
+        job: &str,
+        request: pb::EvaluateRequest,
+        room: &Arc<Semaphore>,
+    ) -> Submission {
+        // Only a closed semaphore fails, and the job's is never closed: queue it anyway.
+        let slot = Arc::clone(room).acquire_owned().await.ok();
+        self.enqueue(job, request, slot)
+    }
+
+    fn enqueue(
+        &self,
+        job: &str,
+        request: pb::EvaluateRequest,
+        slot: Option<OwnedSemaphorePermit>,
+    ) -> Submission {
         let (reply, receiver) = oneshot::channel();
         let mut state = self.lock();
         state.next_ticket += 1;
@@ -248,6 +286,7 @@ impl Dispatcher {
                 request: Arc::new(request),
                 reply,
                 attempts: 0,
+                slot,
             });
         self.pump(&mut state);
         Submission {
@@ -259,13 +298,20 @@ impl Dispatcher {
     /// Forgets a candidate nobody waits for any more, stopping it where it runs.
     fn withdraw(&self, ticket: u64) {
         let mut state = self.lock();
+        let mut found = false;
         for queue in state.queues.values_mut() {
+            let before = queue.len();
             queue.retain(|t| t.id != ticket);
+            found |= queue.len() != before;
         }
         for w in state.workers.values_mut() {
             if let Some((_, abort)) = w.running.remove(&ticket) {
                 abort.abort();
+                found = true;
             }
+        }
+        if found {
+            state.metrics.count(Outcome::Withdrawn);
         }
         state.queues.retain(|_, q| !q.is_empty());
         self.pump(&mut state);
@@ -301,9 +347,11 @@ impl Dispatcher {
             else {
                 return;
             };
-            let Some(ticket) = next_ticket(state) else {
+            let Some(mut ticket) = next_ticket(state) else {
                 return;
             };
+            // Leaving the queue frees the job's slot for its next candidate.
+            ticket.slot = None;
             let Some(worker) = state.workers.get_mut(&worker_id) else {
                 return;
             };
@@ -311,13 +359,20 @@ impl Dispatcher {
             let load = (!worker.loaded.contains(&scene_id))
                 .then(|| (self.scenes)(&scene_id))
                 .flatten();
-            let task = tokio::spawn(self.clone().run_ticket(
-                worker_id.clone(),
-                ticket.id,
-                worker.client.clone(),
-                Arc::clone(&ticket.request),
-                load,
-            ));
+            let span =
+                info_span!("evaluate", job = %ticket.job, worker = %worker_id, ticket = ticket.id);
+            let task = tokio::spawn(
+                self.clone()
+                    .run_ticket(
+                        worker_id.clone(),
+                        ticket.job.clone(),
+                        ticket.id,
+                        worker.client.clone(),
+                        Arc::clone(&ticket.request),
+                        load,
+                    )
+                    .instrument(span),
+            );
             worker
                 .running
                 .insert(ticket.id, (ticket, task.abort_handle()));
@@ -327,6 +382,7 @@ impl Dispatcher {
     async fn run_ticket(
         self,
         worker: String,
+        job: String,
         ticket: u64,
         mut client: WorkerClient<Channel>,
         request: Arc<pb::EvaluateRequest>,
@@ -340,6 +396,7 @@ impl Dispatcher {
                     scene: Some((*scene).clone()),
                 });
                 call.set_timeout(deadline);
+                tag(&mut call, &job, &worker);
                 let id = client.load_scene(call).await?.into_inner().scene_id;
                 if id != request.scene_id {
                     return Err(tonic::Status::data_loss(format!(
@@ -354,6 +411,7 @@ impl Dispatcher {
             }
             let mut call = tonic::Request::new((*request).clone());
             call.set_timeout(deadline);
+            tag(&mut call, &job, &worker);
             client.evaluate(call).await.map(tonic::Response::into_inner)
         };
         // The client enforces the deadline it sends (tonic answers `Cancelled`); the timer is
@@ -382,6 +440,8 @@ impl Dispatcher {
         match outcome {
             Ok(response) => match response.results.as_slice() {
                 [result] if result.id == expected => {
+                    state.metrics.count(Outcome::of(result));
+                    state.metrics.round_trip(sent.elapsed());
                     state.stats.answered += 1;
                     state.stats.round_trip_s += sent.elapsed().as_secs_f64();
                     state.stats.worker_s += result.seconds;
@@ -406,6 +466,20 @@ impl Dispatcher {
             }
         }
         self.pump(&mut state);
+    }
+}
+
+/// Metadata keys naming the job and the worker (as the pool knows it) on calls to workers, so
+/// that a worker's logs can say whose candidate they are about.
+pub const JOB_HEADER: &str = "clothfit-job";
+pub const WORKER_HEADER: &str = "clothfit-worker";
+
+fn tag<T>(call: &mut tonic::Request<T>, job: &str, worker: &str) {
+    // Job and worker ids are ASCII made here; an id that is not would only lose its tag.
+    for (key, value) in [(JOB_HEADER, job), (WORKER_HEADER, worker)] {
+        if let Ok(value) = value.parse() {
+            call.metadata_mut().insert(key, value);
+        }
     }
 }
 
@@ -445,6 +519,7 @@ fn next_ticket(state: &mut State) -> Option<Ticket> {
 fn requeue(state: &mut State, mut ticket: Ticket) {
     ticket.attempts += 1;
     state.stats.resent += 1;
+    state.metrics.count(Outcome::Resent);
     if ticket.attempts.is_multiple_of(5) {
         warn!(
             job = %ticket.job,
@@ -489,6 +564,7 @@ mod tests {
             request: Arc::new(pb::EvaluateRequest::default()),
             reply,
             attempts: 0,
+            slot: None,
         };
         (ticket, receiver)
     }
@@ -513,6 +589,34 @@ mod tests {
             .collect();
         assert_eq!(order, [1, 4, 6, 2, 3]);
         assert!(state.queues.is_empty());
+    }
+
+    #[tokio::test]
+    async fn a_job_keeps_at_most_its_slots_queued() {
+        let none: SceneLookup = Arc::new(|_: &str| None);
+        let pool = Dispatcher::new(DispatchConfig::default(), none);
+        let room = Arc::new(Semaphore::new(2));
+        let request = pb::EvaluateRequest::default;
+        let first = pool.submit_within("a", request(), &room).await;
+        let _second = pool.submit_within("a", request(), &room).await;
+        let third = tokio::spawn({
+            let (pool, room) = (pool.clone(), Arc::clone(&room));
+            async move { pool.submit_within("a", request(), &room).await }
+        });
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        assert_eq!(pool.queued(), 2, "the third candidate must wait");
+        assert!(!third.is_finished());
+        // Withdrawing one (its job stopped waiting) makes room for the third.
+        drop(first);
+        let _third = tokio::time::timeout(Duration::from_secs(5), third)
+            .await
+            .expect("the third candidate gets the freed slot")
+            .expect("joins");
+        assert_eq!(pool.queued(), 2);
+        assert_eq!(pool.metrics().total(Outcome::Withdrawn), 1);
+        // Without a slot, candidates queue unbounded, as before.
+        let _free = pool.submit("b", request());
+        assert_eq!(pool.queued(), 3);
     }
 
     #[test]

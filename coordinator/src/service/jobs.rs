@@ -11,13 +11,14 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use clothfit_cloth::io::load_scene_from;
 use clothfit_cloth::scene::{SceneData, SceneError};
 use clothfit_proto::{self as pb, bundle_files, frames_of, required, scene_id, ConversionError};
-use tokio::sync::watch;
+use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
 use tonic::Status;
-use tracing::{error, info, warn};
+use tracing::{error, info, info_span, warn};
 
 use crate::fit::{fabric_at, fit, FitConfig, FitOutcome};
 
 use super::dispatch::Dispatcher;
+use super::limits::{JobSlots, Limits};
 use super::remote_trials::RemoteTrials;
 use super::store::{Store, StoreError};
 use super::wire;
@@ -54,6 +55,8 @@ pub struct Jobs {
     pool: Dispatcher,
     scenes: Arc<SceneCache>,
     live: Mutex<HashMap<String, Live>>,
+    limits: Limits,
+    slots: JobSlots,
 }
 
 fn now_ms() -> u64 {
@@ -104,12 +107,19 @@ fn silhouette_of(e: &SceneError) -> Option<(&str, u32)> {
 }
 
 impl Jobs {
-    pub fn new(store: Arc<Store>, pool: Dispatcher, scenes: Arc<SceneCache>) -> Arc<Jobs> {
+    pub fn new(
+        store: Arc<Store>,
+        pool: Dispatcher,
+        scenes: Arc<SceneCache>,
+        limits: Limits,
+    ) -> Arc<Jobs> {
         Arc::new(Jobs {
             store,
             pool,
             scenes,
             live: Mutex::new(HashMap::new()),
+            limits,
+            slots: JobSlots::new(limits.max_jobs),
         })
     }
 
@@ -127,6 +137,8 @@ impl Jobs {
                 "name: longer than {MAX_NAME} characters"
             )));
         }
+        self.limits.check_scene(&bundle)?;
+        let slot = self.slots.admit()?;
         let options = request.options.unwrap_or_default();
         let (bundle, data) = tokio::task::spawn_blocking(move || {
             let data = decode_scene(&bundle)?;
@@ -158,7 +170,7 @@ impl Jobs {
             })
             .map_err(internal)?;
         info!(job = %id, "job accepted");
-        self.start(&id, Some(data))?;
+        self.start(&id, Some(data), Some(slot))?;
         Ok(id)
     }
 
@@ -171,7 +183,7 @@ impl Jobs {
                 continue;
             }
             info!(job = %job.id, "resuming job from its checkpoint");
-            if let Err(e) = self.start(&job.id, None) {
+            if let Err(e) = self.start(&job.id, None, self.slots.resume()) {
                 warn!(job = %job.id, "cannot resume: {}", e.message());
             } else {
                 resumed += 1;
@@ -180,8 +192,14 @@ impl Jobs {
         Ok(resumed)
     }
 
-    /// Runs a stored job on a blocking thread; `data` is its decoded scene when at hand.
-    fn start(self: &Arc<Self>, id: &str, data: Option<SceneData>) -> Result<(), Status> {
+    /// Runs a stored job on a blocking thread; `data` is its decoded scene when at hand, and
+    /// `slot` its place among the unfinished jobs (`--max-jobs`), held until it finishes.
+    fn start(
+        self: &Arc<Self>,
+        id: &str,
+        data: Option<SceneData>,
+        slot: Option<OwnedSemaphorePermit>,
+    ) -> Result<(), Status> {
         let stored = self
             .store
             .job(id)
@@ -200,7 +218,12 @@ impl Jobs {
         let this = Arc::clone(self);
         let id = id.to_string();
         tokio::task::spawn_blocking(move || {
+            // The fit's own logs (and the trials' on this thread) carry the job's id.
+            let _span = info_span!("job", job = %id).entered();
             let finished = this.run(&stored, data, &updates, cancel);
+            // Freed before watchers hear the job ended, so one that submits on hearing it
+            // finds the slot free.
+            drop(slot);
             this.finish(&id, finished);
         });
         Ok(())
@@ -243,6 +266,7 @@ impl Jobs {
             inner: wire::inner_settings(&config.inner),
             driven_points: data.scene.driven.len(),
             cancel: Arc::clone(&cancel),
+            room: Arc::new(Semaphore::new(self.limits.max_queued.max(1))),
             next_id: AtomicU64::new(1),
             replayed: AtomicU64::new(0),
         };

@@ -3,12 +3,18 @@
 
 mod dispatch;
 mod jobs;
+mod limits;
+mod metrics;
 mod remote_trials;
 mod server;
 mod store;
 pub mod wire;
 
-pub use dispatch::{DispatchConfig, DispatchStats, Dispatcher, WorkerInfo};
+pub use dispatch::{
+    DispatchConfig, DispatchStats, Dispatcher, WorkerInfo, JOB_HEADER, WORKER_HEADER,
+};
 pub use jobs::{decode_scene, fit_config, fit_outcome, fit_result, is_finished, state_name, Jobs};
+pub use limits::{scene_bytes, Limits};
+pub use metrics::{serve_metrics, DispatchMetrics, Metrics, Outcome};
 pub use server::{CoordinatorOptions, CoordinatorService, StartError};
 pub use store::{Store, StoreError};

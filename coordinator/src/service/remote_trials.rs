@@ -7,6 +7,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use clothfit_proto as pb;
+use tokio::sync::Semaphore;
 use tracing::warn;
 
 use crate::fit::{Trial, TrialOutcome, TrialRunner};
@@ -27,6 +28,9 @@ pub struct RemoteTrials {
     pub inner: pb::InnerSettings,
     pub driven_points: usize,
     pub cancel: Arc<AtomicBool>,
+    /// The job's queue slots (`--max-queued`): a trial waits here while the job has that many
+    /// candidates queued.
+    pub room: Arc<Semaphore>,
     pub next_id: AtomicU64,
     /// Trials answered from the checkpoint.
     pub replayed: AtomicU64,
@@ -53,15 +57,18 @@ impl TrialRunner for RemoteTrials {
                 inner: Some(self.inner),
                 candidates: vec![wire::candidate(id, &trial)],
             };
-            let submission = self.pool.submit(&self.job, request);
-            let cancelled = async {
+            let cancelled = || async {
                 while !self.cancel.load(Ordering::Relaxed) {
                     tokio::time::sleep(CANCEL_POLL).await;
                 }
             };
+            let submission = tokio::select! {
+                s = self.pool.submit_within(&self.job, request, &self.room) => s,
+                () = cancelled() => return TrialOutcome::failed("cancelled"),
+            };
             let result = tokio::select! {
                 r = submission.result() => r,
-                () = cancelled => None,
+                () = cancelled() => None,
             };
             let Some(result) = result else {
                 return TrialOutcome::failed("cancelled");

@@ -15,14 +15,16 @@ use tracing::info;
 
 use super::dispatch::{DispatchConfig, Dispatcher};
 use super::jobs::{is_finished, Jobs, SceneCache};
+use super::limits::Limits;
 use super::store::{Store, StoreError};
 
 /// How to run a coordinator.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct CoordinatorOptions {
     /// The store's directory; `None` keeps everything in memory (nothing survives a restart).
     pub data: Option<PathBuf>,
     pub dispatch: DispatchConfig,
+    pub limits: Limits,
 }
 
 /// The coordinator's service state.
@@ -52,7 +54,7 @@ impl CoordinatorService {
             Arc::new(move |id: &str| scenes.get(&store, id))
         };
         let pool = Dispatcher::new(options.dispatch.clone(), lookup);
-        let jobs = Jobs::new(store, pool.clone(), scenes);
+        let jobs = Jobs::new(store, pool.clone(), scenes, options.limits);
         let resumed = jobs.resume_all()?;
         if resumed > 0 {
             info!(resumed, "resumed unfinished jobs");
