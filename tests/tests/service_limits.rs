@@ -195,10 +195,19 @@ async fn a_job_queues_at_most_max_queued_candidates_and_metrics_count_its_work()
     let dir = tempfile::tempdir().expect("temp dir");
     let (coordinator, port) = coordinator(
         dir.path(),
-        &["--max-queued", "1", "--metrics-listen", "127.0.0.1:0"],
+        &[
+            "--max-queued",
+            "1",
+            "--metrics-listen",
+            "127.0.0.1:0",
+            "--log-format",
+            "json",
+        ],
     );
     let metrics = coordinator.metrics.clone().expect("a `metrics on` line");
-    let _worker = start(&worker_args(port), dir.path().join("worker.log"));
+    let mut args = worker_args(port);
+    args.extend(["--log-format".to_string(), "json".to_string()]);
+    let _worker = start(&args, dir.path().join("worker.log"));
     let mut client = client(port).await;
 
     let id = client
@@ -262,4 +271,24 @@ async fn a_job_queues_at_most_max_queued_candidates_and_metrics_count_its_work()
         Some(1.0)
     );
     assert_eq!(sample(&text, "clothfit_jobs{state=\"running\"}"), Some(0.0));
+
+    // The logs are JSON lines whose spans name the job (and, on the worker, the worker).
+    let span_of = |log: &str, message: &str| {
+        let text = std::fs::read_to_string(dir.path().join(log)).expect("log written");
+        text.lines()
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+            .find(|l| l["fields"]["message"] == message)
+            .map(|l| l["span"].clone())
+            .unwrap_or_else(|| panic!("no JSON `{message}` line in {log}:\n{text}"))
+    };
+    let finished = span_of("coordinator.log", "job finished");
+    assert_eq!(finished["job"], id.as_str(), "{finished}");
+    let loaded = span_of("worker.log", "scene loaded");
+    assert_eq!(loaded["job"], id.as_str(), "{loaded}");
+    assert!(
+        loaded["worker"]
+            .as_str()
+            .is_some_and(|w| w.starts_with("w-")),
+        "{loaded}"
+    );
 }
