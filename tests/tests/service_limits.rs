@@ -3,7 +3,7 @@
 
 use std::io::{Read, Write};
 use std::path::Path;
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use clothfit_coordinator::service::{is_finished, scene_bytes};
@@ -11,15 +11,13 @@ use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::{self as pb, bundle_from_dir};
 use clothfit_tests::clothfit;
 use clothfit_tests::cluster::{coordinator_args, free_port, start, worker_args, Process};
+use tokio::sync::Mutex;
 use tonic::transport::Channel;
 use tonic::Code;
 
 /// One cluster at a time: the timings assume the processes are not starved of the 2 cores.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
-}
+/// An async lock, as it is held across the tests' awaits.
+static SERIAL: Mutex<()> = Mutex::const_new(());
 
 /// The test scene (8×8 particles, 10 frames, 160×120), written once per test binary.
 fn scene() -> &'static (tempfile::TempDir, pb::SceneBundle) {
@@ -118,7 +116,7 @@ fn sample(text: &str, name: &str) -> Option<f64> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_scene_over_max_scene_mib_is_refused_before_it_is_decoded() {
-    let _serial = serial();
+    let _serial = SERIAL.lock().await;
     let dir = tempfile::tempdir().expect("temp dir");
     let (_coordinator, port) = coordinator(dir.path(), &["--max-scene-mib", "1"]);
     let mut client = client(port).await;
@@ -149,7 +147,7 @@ async fn a_scene_over_max_scene_mib_is_refused_before_it_is_decoded() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn jobs_over_max_jobs_are_refused_until_one_finishes() {
-    let _serial = serial();
+    let _serial = SERIAL.lock().await;
     let dir = tempfile::tempdir().expect("temp dir");
     // No workers: the first job stays unfinished until cancelled.
     let (_coordinator, port) = coordinator(dir.path(), &["--max-jobs", "1"]);
@@ -191,7 +189,7 @@ async fn jobs_over_max_jobs_are_refused_until_one_finishes() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_queues_at_most_max_queued_candidates_and_metrics_count_its_work() {
-    let _serial = serial();
+    let _serial = SERIAL.lock().await;
     let dir = tempfile::tempdir().expect("temp dir");
     let (coordinator, port) = coordinator(
         dir.path(),
