@@ -5,7 +5,7 @@ use std::net::SocketAddr;
 use std::time::Duration;
 
 use anyhow::Context;
-use clap::{Args, Subcommand};
+use clap::{Args, Subcommand, ValueEnum};
 use tracing::info;
 
 use crate::{serve, WorkerOptions, WorkerService};
@@ -49,6 +49,9 @@ pub struct WorkerCommand {
     pub command: Option<WorkerSubcommand>,
     #[command(flatten)]
     pub args: WorkerArgs,
+    /// Log format on stderr (levels via RUST_LOG, default info).
+    #[arg(long, value_enum, default_value_t = LogFormat::Text)]
+    pub log_format: LogFormat,
 }
 
 #[derive(Subcommand, Debug)]
@@ -89,14 +92,26 @@ pub fn health(args: &HealthArgs, default_url: &str) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Logs to stderr, filtered by `RUST_LOG` (default `info`).
-pub fn init_logging() {
+/// How log lines are written.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    /// One human-readable line per event, with its spans' fields.
+    Text,
+    /// One JSON object per line, with the event's spans and their fields (`job`, `worker`).
+    Json,
+}
+
+/// Logs to stderr in `format`, filtered by `RUST_LOG` (default `default_filter`).
+pub fn init_logging(format: LogFormat, default_filter: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let _ = tracing_subscriber::fmt()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
+    let builder = tracing_subscriber::fmt()
         .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .try_init();
+        .with_writer(std::io::stderr);
+    let _ = match format {
+        LogFormat::Text => builder.try_init(),
+        LogFormat::Json => builder.json().try_init(),
+    };
 }
 
 /// Runs the worker until SIGTERM or Ctrl-C; work in flight finishes first.
@@ -225,5 +240,13 @@ mod tests {
     fn worker_flags_and_health_do_not_mix() {
         assert!(parse(&["--listen", "127.0.0.1:0", "health"]).is_err());
         assert!(parse(&["health", "--listen", "127.0.0.1:0"]).is_err());
+    }
+
+    #[test]
+    fn log_format_defaults_to_text_and_takes_json() {
+        assert_eq!(parse(&[]).expect("parses").log_format, LogFormat::Text);
+        let json = parse(&["--log-format", "json"]).expect("parses");
+        assert_eq!(json.log_format, LogFormat::Json);
+        assert!(parse(&["--log-format", "xml"]).is_err());
     }
 }

@@ -10,7 +10,7 @@ fn main() -> ExitCode {
     let outcome = match command.command {
         Some(WorkerSubcommand::Health(health)) => cli::health(&health, DEFAULT_WORKER_URL),
         None => {
-            cli::init_logging();
+            cli::init_logging(command.log_format, "info");
             cli::run(command.args)
         }
     };
