@@ -6,9 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
-use clothfit_coordinator::service::{
-    is_finished, CoordinatorOptions, CoordinatorService, DispatchConfig,
-};
+use clothfit_coordinator::service::{is_finished, CoordinatorOptions, CoordinatorService};
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::security::{AuthChannel, ClientSecurity, ServerSecurity, Token};
 use clothfit_proto::worker_client::WorkerClient;
@@ -395,10 +393,9 @@ fn a_worker_with_the_wrong_token_cannot_register() {
     let dir = tempfile::tempdir().expect("temp dir");
     runtime().block_on(async {
         let service = CoordinatorService::start(&CoordinatorOptions {
-            data: None,
-            dispatch: DispatchConfig::default(),
             security: ServerSecurity::default()
                 .with_token(Some(Token::new(TOKEN, "test").expect("valid"))),
+            ..CoordinatorOptions::default()
         })
         .expect("starting the coordinator");
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")

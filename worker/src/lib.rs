@@ -8,8 +8,10 @@
 //!   evaluations finish before it returns.
 //! - [`security_args`]: the TLS and token flags, shared with the coordinator and the client
 //!   commands.
+//! - [`health::check`]: the client side of the health service, for container probes.
 
 pub mod cli;
+pub mod health;
 mod registration;
 mod scene_cache;
 pub mod security_args;
