@@ -523,6 +523,15 @@ fn a_tls_coordinator_refuses_plain_text_and_unknown_cas() {
         "{}",
         String::from_utf8_lossy(&listed.stderr)
     );
+    // So does the health probe of the images, with no token.
+    let probe = clothfit_with_token(&["health", &https, "--tls-ca", ca], None);
+    assert!(
+        probe.status.success(),
+        "{}",
+        String::from_utf8_lossy(&probe.stderr)
+    );
+    let plain_probe = clothfit_with_token(&["health", &http], None);
+    assert!(!plain_probe.status.success(), "a plain probe of a TLS port");
 }
 
 /// A coordinator and one worker, both serving TLS with the token; the worker demands client

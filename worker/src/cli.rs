@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::{Args, Subcommand, ValueEnum};
 use tracing::info;
 
-use crate::security_args::ServiceSecurityArgs;
+use crate::security_args::{ClientSecurityArgs, ServiceSecurityArgs};
 use crate::{serve, WorkerOptions, WorkerService};
 
 /// Where `clothfit-worker health` looks by default: a worker on its default port.
@@ -78,12 +78,17 @@ pub struct HealthArgs {
     /// Give up after this long, ms (connecting and the call together).
     #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..))]
     pub timeout_ms: u64,
+    /// TLS for https:// servers (--tls-ca, and a client certificate for servers that demand
+    /// one); the health service needs no token.
+    #[command(flatten)]
+    pub security: ClientSecurityArgs,
 }
 
 /// Runs the health probe against `args.url`, or `default_url` without one; prints the
 /// outcome and errors unless the server is serving.
 pub fn health(args: &HealthArgs, default_url: &str) -> anyhow::Result<()> {
     let url = args.url.as_deref().unwrap_or(default_url);
+    let security = args.security.client()?;
     // One short call: a single-threaded runtime is plenty and starts fastest.
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -93,6 +98,7 @@ pub fn health(args: &HealthArgs, default_url: &str) -> anyhow::Result<()> {
         url,
         &args.service,
         Duration::from_millis(args.timeout_ms),
+        &security,
     ))?;
     println!("{url}: SERVING");
     Ok(())

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use tonic::transport::Endpoint;
+use clothfit_proto::security::{ClientSecurity, SecurityError};
 use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::health_client::HealthClient;
 use tonic_health::pb::HealthCheckRequest;
@@ -12,11 +12,8 @@ use tonic_health::pb::HealthCheckRequest;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum HealthError {
-    #[error("{url:?} is not a URL")]
-    BadUrl {
-        url: String,
-        source: tonic::transport::Error,
-    },
+    #[error(transparent)]
+    BadUrl(#[from] SecurityError),
     #[error("cannot reach {url}")]
     Unreachable {
         url: String,
@@ -48,12 +45,15 @@ fn service_name(service: &str) -> String {
 
 /// Asks the server at `url` whether `service` (`""`: the server as a whole) is serving;
 /// `Ok` only for `SERVING`. Connecting and the call together take at most `timeout`.
-pub async fn check(url: &str, service: &str, timeout: Duration) -> Result<(), HealthError> {
-    let endpoint =
-        Endpoint::from_shared(url.to_string()).map_err(|source| HealthError::BadUrl {
-            url: url.to_string(),
-            source,
-        })?;
+/// `security` gives TLS (and a client certificate) for `https://` servers; health needs no
+/// token.
+pub async fn check(
+    url: &str,
+    service: &str,
+    timeout: Duration,
+    security: &ClientSecurity,
+) -> Result<(), HealthError> {
+    let endpoint = security.endpoint(url)?;
     // One deadline over connecting and the call, so a server that accepts connections and
     // never answers counts as timed out.
     let call = async {
@@ -131,16 +131,29 @@ mod tests {
     #[tokio::test]
     async fn serving_is_healthy() {
         let url = health_server().await;
-        check(&url, "", TIMEOUT).await.expect("the server serves");
-        check(&url, "clothfit.test.Up", TIMEOUT)
+        check(&url, "", TIMEOUT, &ClientSecurity::default())
             .await
-            .expect("the service serves");
+            .expect("the server serves");
+        check(
+            &url,
+            "clothfit.test.Up",
+            TIMEOUT,
+            &ClientSecurity::default(),
+        )
+        .await
+        .expect("the service serves");
     }
 
     #[tokio::test]
     async fn not_serving_and_unknown_services_are_unhealthy() {
         let url = health_server().await;
-        let down = check(&url, "clothfit.test.Down", TIMEOUT).await;
+        let down = check(
+            &url,
+            "clothfit.test.Down",
+            TIMEOUT,
+            &ClientSecurity::default(),
+        )
+        .await;
         assert!(
             matches!(
                 &down,
@@ -149,7 +162,13 @@ mod tests {
             ),
             "{down:?}"
         );
-        let unknown = check(&url, "clothfit.test.Missing", TIMEOUT).await;
+        let unknown = check(
+            &url,
+            "clothfit.test.Missing",
+            TIMEOUT,
+            &ClientSecurity::default(),
+        )
+        .await;
         assert!(
             matches!(
                 &unknown,
@@ -169,7 +188,13 @@ mod tests {
             .await
             .and_then(|l| l.local_addr())
             .expect("a free port");
-        let closed = check(&format!("http://{addr}"), "", TIMEOUT).await;
+        let closed = check(
+            &format!("http://{addr}"),
+            "",
+            TIMEOUT,
+            &ClientSecurity::default(),
+        )
+        .await;
         assert!(
             matches!(&closed, Err(HealthError::Unreachable { .. })),
             "{closed:?}"
@@ -190,7 +215,13 @@ mod tests {
             }
         });
         let started = std::time::Instant::now();
-        let silent = check(&url, "", Duration::from_millis(300)).await;
+        let silent = check(
+            &url,
+            "",
+            Duration::from_millis(300),
+            &ClientSecurity::default(),
+        )
+        .await;
         assert!(
             matches!(&silent, Err(HealthError::TimedOut { .. })),
             "{silent:?}"
@@ -204,7 +235,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_bad_url_is_named() {
-        let bad = check("not a url", "", TIMEOUT).await;
-        assert!(matches!(&bad, Err(HealthError::BadUrl { .. })), "{bad:?}");
+        let bad = check("not a url", "", TIMEOUT, &ClientSecurity::default()).await;
+        assert!(matches!(&bad, Err(HealthError::BadUrl(_))), "{bad:?}");
     }
 }
