@@ -51,5 +51,8 @@ fn health_rejects_a_bad_url() {
     let out = health("not a url");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{out:?}");
-    assert!(stderr.contains("\"not a url\" is not a usable URL"), "{stderr}");
+    assert!(
+        stderr.contains("\"not a url\" is not a usable URL"),
+        "{stderr}"
+    );
 }
