@@ -82,8 +82,8 @@ for image in clothfit-coordinator clothfit-worker; do
 done
 
 # ---- the scene and the in-process reference fit ----
-frames="${CLOTHFIT_TEST_FRAMES:-20}"
-evaluations="${CLOTHFIT_TEST_EVALUATIONS:-12}"
+frames="${CLOTHFIT_TEST_FRAMES:-40}"
+evaluations="${CLOTHFIT_TEST_EVALUATIONS:-24}"
 fit_options=(--max-evaluations "$evaluations")
 RUST_LOG=warn "$clothfit" synth --out "$work/scene" --resolution 8 --frames "$frames" --size 160,120 \
     --no-images >/dev/null
@@ -165,7 +165,8 @@ log "healed: reconnected ${workers[2]:0:12}, unpaused ${workers[1]:0:12}"
 sleep 5
 
 still_running "the coordinator restart"
-docker restart --time 5 "$coordinator" >/dev/null
+# A one-second grace: a longer one lets a nearly finished job end before the restart.
+docker restart --time 1 "$coordinator" >/dev/null
 log "fault: restarted the coordinator"
 
 # ---- the job completes, with the local fit's result ----
