@@ -97,6 +97,33 @@ pub fn small_scene(dir: &Path, frames: u32) -> String {
     p
 }
 
+/// A lift-corner scene from `clothfit synth` (`resolution`² particles, `frames` frames,
+/// 160×120 masks, no colour frames) in a temporary directory, and its bundle as a job
+/// carries it.
+pub fn synth_bundle(
+    resolution: u32,
+    frames: u32,
+) -> (tempfile::TempDir, clothfit_proto::SceneBundle) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("scene");
+    let p = path.to_str().expect("utf-8").to_string();
+    clothfit(&[
+        "synth",
+        "--out",
+        &p,
+        "--resolution",
+        &resolution.to_string(),
+        "--frames",
+        &frames.to_string(),
+        "--size",
+        "160,120",
+        "--no-images",
+    ])
+    .success();
+    let (_, bundle) = clothfit_proto::bundle_from_dir(&path).expect("scene loads");
+    (dir, bundle)
+}
+
 /// Reads a `result.json` as loose JSON.
 pub fn read_result(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("result.json")).expect("result.json written");

@@ -8,10 +8,10 @@ use std::time::{Duration, Instant};
 
 use clothfit_coordinator::fit::fit_local;
 use clothfit_coordinator::service::{decode_scene, fit_config, fit_result, is_finished};
+use clothfit_proto as pb;
 use clothfit_proto::coordinator_client::CoordinatorClient;
-use clothfit_proto::{self as pb, bundle_from_dir};
-use clothfit_tests::clothfit;
 use clothfit_tests::cluster::{coordinator_args, free_port, start, worker_args, Process, Signal};
+use clothfit_tests::synth_bundle;
 use tonic::transport::Channel;
 
 const NORMAL_TIMEOUT_MS: u64 = 1500;
@@ -37,25 +37,7 @@ fn options() -> pb::JobOptions {
 /// The test scene (8×8 particles, 10 frames, 160×120), written once per test binary.
 fn scene() -> &'static (tempfile::TempDir, pb::SceneBundle) {
     static SCENE: OnceLock<(tempfile::TempDir, pb::SceneBundle)> = OnceLock::new();
-    SCENE.get_or_init(|| {
-        let dir = tempfile::tempdir().expect("temp dir");
-        let path = dir.path().join("scene");
-        let p = path.to_str().expect("utf-8").to_string();
-        clothfit(&[
-            "synth",
-            "--out",
-            &p,
-            "--resolution",
-            "8",
-            "--frames",
-            "10",
-            "--size",
-            "160,120",
-        ])
-        .success();
-        let (_, bundle) = bundle_from_dir(&path).expect("scene loads");
-        (dir, bundle)
-    })
+    SCENE.get_or_init(|| synth_bundle(8, 10))
 }
 
 /// What the same fit gives in this process, without the service.

@@ -7,10 +7,10 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use clothfit_coordinator::service::{is_finished, scene_bytes};
+use clothfit_proto as pb;
 use clothfit_proto::coordinator_client::CoordinatorClient;
-use clothfit_proto::{self as pb, bundle_from_dir};
-use clothfit_tests::clothfit;
 use clothfit_tests::cluster::{coordinator_args, free_port, start, worker_args, Process};
+use clothfit_tests::synth_bundle;
 use tokio::sync::Mutex;
 use tonic::transport::Channel;
 use tonic::Code;
@@ -22,26 +22,7 @@ static SERIAL: Mutex<()> = Mutex::const_new(());
 /// The test scene (8×8 particles, 10 frames, 160×120), written once per test binary.
 fn scene() -> &'static (tempfile::TempDir, pb::SceneBundle) {
     static SCENE: OnceLock<(tempfile::TempDir, pb::SceneBundle)> = OnceLock::new();
-    SCENE.get_or_init(|| {
-        let dir = tempfile::tempdir().expect("temp dir");
-        let path = dir.path().join("scene");
-        let p = path.to_str().expect("utf-8").to_string();
-        clothfit(&[
-            "synth",
-            "--out",
-            &p,
-            "--resolution",
-            "8",
-            "--frames",
-            "10",
-            "--size",
-            "160,120",
-            "--no-images",
-        ])
-        .success();
-        let (_, bundle) = bundle_from_dir(&path).expect("scene loads");
-        (dir, bundle)
-    })
+    SCENE.get_or_init(|| synth_bundle(8, 10))
 }
 
 fn request(bundle: pb::SceneBundle) -> pb::SubmitJobRequest {

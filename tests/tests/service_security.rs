@@ -7,12 +7,12 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use std::time::{Duration, Instant};
 
 use clothfit_coordinator::service::{is_finished, CoordinatorOptions, CoordinatorService};
+use clothfit_proto as pb;
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::security::{AuthChannel, ClientSecurity, ServerSecurity, Token};
 use clothfit_proto::worker_client::WorkerClient;
-use clothfit_proto::{self as pb, bundle_from_dir};
 use clothfit_tests::cluster::{coordinator_args, free_port, start, Process};
-use clothfit_tests::{clothfit, clothfit_bin};
+use clothfit_tests::{clothfit_bin, synth_bundle};
 use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, Issuer, KeyPair};
 use tonic::Code;
 use tonic_health::pb::health_check_response::ServingStatus;
@@ -112,27 +112,7 @@ fn pki() -> &'static Pki {
 /// A tiny scene (6×6 particles, 3 frames, 160×120), written once per test binary.
 fn scene() -> &'static pb::SceneBundle {
     static SCENE: OnceLock<(tempfile::TempDir, pb::SceneBundle)> = OnceLock::new();
-    &SCENE
-        .get_or_init(|| {
-            let dir = tempfile::tempdir().expect("temp dir");
-            let path = dir.path().join("scene");
-            let p = path.to_str().expect("utf-8").to_string();
-            clothfit(&[
-                "synth",
-                "--out",
-                &p,
-                "--resolution",
-                "6",
-                "--frames",
-                "3",
-                "--size",
-                "160,120",
-            ])
-            .success();
-            let (_, bundle) = bundle_from_dir(&path).expect("scene loads");
-            (dir, bundle)
-        })
-        .1
+    &SCENE.get_or_init(|| synth_bundle(6, 3)).1
 }
 
 fn job() -> pb::SubmitJobRequest {

@@ -10,7 +10,7 @@ use clothfit_coordinator::service::{is_finished, state_name};
 use clothfit_proto as pb;
 
 use crate::args::{BenchLoadArgs, ConnectArgs};
-use crate::commands::demo::{path_arg, Processes};
+use crate::commands::demo::Processes;
 use crate::commands::service::{connect, job_request, runtime};
 
 /// How often the jobs' states are read while waiting.
@@ -34,35 +34,13 @@ pub fn run(args: &BenchLoadArgs) -> Result<()> {
 
     let mut processes = Processes::default();
     let max_jobs = args.jobs.max(64).to_string();
-    let addr = processes.start(
-        "coordinator",
-        &[
-            "coordinator",
-            "--listen",
-            "127.0.0.1:0",
-            "--data",
-            &path_arg(&dir.join("store"))?,
-            "--max-jobs",
-            &max_jobs,
-        ],
+    let url = processes.start_cluster(
+        &dir.join("store"),
+        &["--max-jobs", &max_jobs],
+        args.workers,
         &logs,
     )?;
-    let coordinator = ConnectArgs::plain(format!("http://{addr}"));
-    for k in 0..args.workers {
-        processes.start(
-            &format!("worker-{k}"),
-            &[
-                "worker",
-                "--listen",
-                "127.0.0.1:0",
-                "--coordinator",
-                &coordinator.coordinator,
-                "--threads",
-                "1",
-            ],
-            &logs,
-        )?;
-    }
+    let coordinator = ConnectArgs::plain(url);
     println!(
         "{} jobs ({}×{} particles, {} frames, {} evaluations each) on {} worker processes; logs in {}",
         args.jobs,

@@ -31,33 +31,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
 
     let mut processes = Processes::default();
-    let addr = processes.start(
-        "coordinator",
-        &[
-            "coordinator",
-            "--listen",
-            "127.0.0.1:0",
-            "--data",
-            &path_arg(&store)?,
-        ],
-        &logs,
-    )?;
-    let url = format!("http://{addr}");
-    for k in 0..args.workers {
-        processes.start(
-            &format!("worker-{k}"),
-            &[
-                "worker",
-                "--listen",
-                "127.0.0.1:0",
-                "--coordinator",
-                &url,
-                "--threads",
-                "1",
-            ],
-            &logs,
-        )?;
-    }
+    let url = processes.start_cluster(&store, &[], args.workers, &logs)?;
     println!(
         "coordinator at {url}, {} worker processes (logs in {})",
         args.workers,
@@ -144,6 +118,37 @@ impl Processes {
 }
 
 impl Processes {
+    /// Starts a coordinator storing its jobs in `store` (with `coordinator_flags` besides)
+    /// and `workers` one-thread workers registered with it; returns the coordinator's URL.
+    pub(crate) fn start_cluster(
+        &mut self,
+        store: &Path,
+        coordinator_flags: &[&str],
+        workers: u32,
+        logs: &Path,
+    ) -> Result<String> {
+        let store = path_arg(store)?;
+        let mut args = vec!["coordinator", "--listen", "127.0.0.1:0", "--data", &store];
+        args.extend_from_slice(coordinator_flags);
+        let url = format!("http://{}", self.start("coordinator", &args, logs)?);
+        for k in 0..workers {
+            self.start(
+                &format!("worker-{k}"),
+                &[
+                    "worker",
+                    "--listen",
+                    "127.0.0.1:0",
+                    "--coordinator",
+                    &url,
+                    "--threads",
+                    "1",
+                ],
+                logs,
+            )?;
+        }
+        Ok(url)
+    }
+
     /// The process id of the process started as `name`.
     pub(crate) fn pid(&self, name: &str) -> Option<u32> {
         self.children
