@@ -10,22 +10,11 @@ use clothfit_cloth::dynamics::{
 use clothfit_cloth::math::{Real, Vec3};
 use clothfit_cloth::model::{ClothGrid, Fabric};
 
+mod state_hash;
+use state_hash::fingerprint;
+
 const DT: Real = 1.0 / 25.0;
 const GRAVITY: Vec3 = Vec3::new(0.0, -9.81, 0.0);
-
-/// FNV-1a over the bits of every position and velocity.
-fn fingerprint(state: &ClothState) -> u64 {
-    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-    for v in state.positions.iter().chain(&state.velocities) {
-        for c in v.iter() {
-            for byte in c.to_bits().to_le_bytes() {
-                hash ^= u64::from(byte);
-                hash = hash.wrapping_mul(0x0100_0000_01b3);
-            }
-        }
-    }
-    hash
-}
 
 /// A lifted (or, with `jerk`, yanked) corner on an `n × n` cloth with air drag, so that
 /// multigrid or Jacobi, contacts, friction, drag and (with `jerk`) Newton iterations all run.

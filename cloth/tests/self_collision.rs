@@ -13,25 +13,14 @@ use clothfit_cloth::pipeline::simulate_frames;
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 
 /// Frames of the fold at 25 fps: lift, carry over, lower, rest.
+mod state_hash;
+use state_hash::fingerprint;
+
 const FOLD_FRAMES: usize = 90;
 /// Steps per frame, each taken as its own `advance_frame` so that every step can be examined.
 const STEPS_PER_FRAME: usize = 4;
 const FPS: Real = 25.0;
 const GRAVITY: Vec3 = Vec3::new(0.0, -9.81, 0.0);
-
-/// FNV-1a over the bits of every position and velocity.
-fn fingerprint(state: &ClothState) -> u64 {
-    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-    for v in state.positions.iter().chain(&state.velocities) {
-        for c in v.iter() {
-            for byte in c.to_bits().to_le_bytes() {
-                hash ^= u64::from(byte);
-                hash = hash.wrapping_mul(0x0100_0000_01b3);
-            }
-        }
-    }
-    hash
-}
 
 fn smoothstep(a: Real, b: Real, t: Real) -> Real {
     let s = ((t - a) / (b - a)).clamp(0.0, 1.0);
