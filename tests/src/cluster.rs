@@ -153,3 +153,24 @@ pub fn start(args: &[String], log: PathBuf) -> Process {
 fn path(p: &Path) -> String {
     p.to_str().expect("utf-8 path").to_string()
 }
+
+/// The runtime the service tests drive their clients and in-process servers on.
+pub fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+/// Waits until the log at `path` contains `needle`; fails with `what` after `patience`.
+pub async fn wait_for_log(path: &Path, needle: &str, patience: Duration, what: &str) {
+    let started = std::time::Instant::now();
+    while !std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .contains(needle)
+    {
+        assert!(started.elapsed() < patience, "{what}");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}

@@ -10,7 +10,9 @@ use clothfit_coordinator::fit::fit_local;
 use clothfit_coordinator::service::{decode_scene, fit_config, fit_result, is_finished};
 use clothfit_proto as pb;
 use clothfit_proto::coordinator_client::CoordinatorClient;
-use clothfit_tests::cluster::{coordinator_args, free_port, start, worker_args, Process, Signal};
+use clothfit_tests::cluster::{
+    coordinator_args, free_port, runtime, start, worker_args, Process, Signal,
+};
 use clothfit_tests::synth_bundle;
 use tonic::transport::Channel;
 
@@ -171,14 +173,6 @@ fn cluster(
         .map(|k| start(&worker_args(port), dir.join(format!("worker-{k}.log"))))
         .collect();
     (port, coordinator, workers)
-}
-
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime")
 }
 
 #[test]

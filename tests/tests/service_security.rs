@@ -11,7 +11,7 @@ use clothfit_proto as pb;
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::security::{AuthChannel, ClientSecurity, ServerSecurity, Token};
 use clothfit_proto::worker_client::WorkerClient;
-use clothfit_tests::cluster::{coordinator_args, free_port, start, Process};
+use clothfit_tests::cluster::{coordinator_args, free_port, runtime, start, wait_for_log, Process};
 use clothfit_tests::{clothfit_bin, synth_bundle};
 use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, Issuer, KeyPair};
 use tonic::Code;
@@ -262,14 +262,6 @@ fn assert_no_token_in(log_path: &Path) {
     }
 }
 
-fn runtime() -> tokio::runtime::Runtime {
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .expect("runtime")
-}
-
 /// Flags that serve TLS with the test server certificate.
 fn server_tls(pki: &Pki) -> Vec<String> {
     strings(&[
@@ -408,17 +400,13 @@ fn a_worker_with_the_wrong_token_cannot_register() {
             &token_file(pki, "wrong-token"),
         );
         let log = dir.path().join("intruder.log");
-        let started = Instant::now();
-        while !std::fs::read_to_string(&log)
-            .unwrap_or_default()
-            .contains("the coordinator refused this worker")
-        {
-            assert!(
-                started.elapsed() < PATIENCE,
-                "the worker never reported the refusal"
-            );
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
+        wait_for_log(
+            &log,
+            "the coordinator refused this worker",
+            PATIENCE,
+            "the worker never reported the refusal",
+        )
+        .await;
         tokio::time::sleep(Duration::from_secs(1)).await;
         assert!(
             service.pool().workers().is_empty(),
@@ -624,18 +612,13 @@ fn a_worker_demanding_client_certificates_turns_away_a_coordinator_without_one()
             .expect("job accepted")
             .into_inner()
             .job_id;
-        let log = dir.path().join("coordinator.log");
-        let started = Instant::now();
-        while !std::fs::read_to_string(&log)
-            .unwrap_or_default()
-            .contains("dropping worker")
-        {
-            assert!(
-                started.elapsed() < PATIENCE,
-                "the coordinator never gave up on the worker"
-            );
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
+        wait_for_log(
+            &dir.path().join("coordinator.log"),
+            "dropping worker",
+            PATIENCE,
+            "the coordinator never gave up on the worker",
+        )
+        .await;
         let job = wait_for_job(&url, &client, &id, |_| true).await;
         assert_eq!(job.evaluations, 0, "{job:?}");
         assert!(!is_finished(job.state), "{job:?}");
