@@ -151,8 +151,15 @@ log "fault: killed worker ${workers[0]:0:12}"
 sleep 5
 
 still_running "the pause"
-docker pause "${workers[1]}" >/dev/null
-log "fault: paused worker ${workers[1]:0:12} (hung)"
+# The cgroup freezer can time out under load ("unable to freeze"): retry, then stop the
+# process with SIGSTOP instead, which hangs it the same way.
+paused_by=pause
+for attempt in 1 2 3 4 5; do
+    docker pause "${workers[1]}" >/dev/null && break
+    [ "$attempt" -lt 5 ] || { paused_by=signal; docker kill --signal STOP "${workers[1]}" >/dev/null; }
+    sleep 1
+done
+log "fault: paused worker ${workers[1]:0:12} (hung, by $paused_by)"
 sleep 5
 
 still_running "the partition"
@@ -160,7 +167,11 @@ docker network disconnect "$network" "${workers[2]}"
 log "fault: disconnected worker ${workers[2]:0:12} from $network"
 sleep 5
 docker network connect --alias worker "$network" "${workers[2]}"
-docker unpause "${workers[1]}" >/dev/null
+if [ "$paused_by" = pause ]; then
+    docker unpause "${workers[1]}" >/dev/null
+else
+    docker kill --signal CONT "${workers[1]}" >/dev/null
+fi
 log "healed: reconnected ${workers[2]:0:12}, unpaused ${workers[1]:0:12}"
 sleep 5
 
