@@ -9,6 +9,10 @@ command -v pkg-config >/dev/null 2>&1 || need_apt+=(pkg-config)
 command -v cargo >/dev/null 2>&1 || need_apt+=(cargo rustc)
 # The font the result plots are drawn in.
 [ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || need_apt+=(fonts-dejavu-core)
+# The tracking crate binds OpenCV; its bindings are generated with libclang.
+pkg-config --exists opencv4 2>/dev/null || need_apt+=(libopencv-dev)
+command -v clang >/dev/null 2>&1 || need_apt+=(clang)
+compgen -G "/usr/lib/llvm-*/lib/libclang.so*" >/dev/null || need_apt+=(libclang-dev)
 
 if ((${#need_apt[@]})); then
     sudo=""

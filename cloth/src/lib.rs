@@ -20,3 +20,4 @@ pub mod pipeline;
 pub mod raster;
 pub mod scene;
 pub mod synth;
+pub mod tracks;

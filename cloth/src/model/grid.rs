@@ -114,6 +114,31 @@ impl ClothGrid {
             .collect()
     }
 
+    /// The triangle of [`triangles`](ClothGrid::triangles) holding the material point `(u, v)`
+    /// (metres from the (0, 0) corner along u and v), and its barycentric weights there; `None`
+    /// off the cloth.
+    pub fn locate(&self, u: Real, v: Real) -> Option<([u32; 3], [Real; 3])> {
+        let (du, dv) = self.spacing();
+        let (s, t) = (u / du, v / dv);
+        let (last_i, last_j) = ((self.nu - 2) as Real, (self.nv - 2) as Real);
+        // A point on the far edges belongs to the last cell.
+        if !(s >= 0.0 && t >= 0.0 && s <= last_i + 1.0 && t <= last_j + 1.0) {
+            return None;
+        }
+        let (i, j) = (s.floor().min(last_i), t.floor().min(last_j));
+        let (fu, fv) = (s - i, t - j);
+        let (i, j) = (i as usize, j as usize);
+        let a = self.index(i, j) as u32;
+        let b = self.index(i + 1, j) as u32;
+        let c = self.index(i + 1, j + 1) as u32;
+        let d = self.index(i, j + 1) as u32;
+        Some(if fu >= fv {
+            ([a, c, b], [1.0 - fu, fv, fu - fv])
+        } else {
+            ([a, d, c], [1.0 - fv, fv - fu, fu])
+        })
+    }
+
     /// Triangles as particle-index triples, two per cell, split along the (i, j)–(i+1, j+1)
     /// diagonal, wound counter-clockwise seen from +y when the cloth lies flat and unrotated.
     pub fn triangles(&self) -> Vec<[u32; 3]> {
@@ -155,6 +180,37 @@ mod tests {
         let far = p[g.index(2, 2)] - p[0];
         assert!((far.norm() - (1.0f64 + 4.0).sqrt()).abs() < 1e-12);
         assert!(((p[g.index(2, 0)] - p[0]).norm() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn located_points_interpolate_back_to_themselves() {
+        let grid = ClothGrid::new(5, 4, 1.2, 0.9);
+        let pose = Pose {
+            origin: [0.3, 0.0, -0.2],
+            yaw_deg: 30.0,
+        };
+        let x = grid.flat_positions(&pose);
+        let tris = grid.triangles();
+        for &(u, v) in &[
+            (0.0, 0.0),
+            (0.31, 0.07),
+            (0.05, 0.6),
+            (1.2, 0.9),
+            (0.6, 0.3),
+        ] {
+            let (tri, w) = grid.locate(u, v).expect("on the cloth");
+            assert!(tris.contains(&tri), "{tri:?} is a mesh triangle");
+            assert!(w.iter().all(|&w| w >= -1e-12) && (w.iter().sum::<Real>() - 1.0).abs() < 1e-12);
+            let p: Vec3 = (0..3).map(|k| x[tri[k] as usize] * w[k]).sum();
+            let expected = Vec3::from(pose.origin) + pose.u_axis() * u + pose.v_axis() * v;
+            assert!(
+                (p - expected).norm() < 1e-12,
+                "({u}, {v}): {p} vs {expected}"
+            );
+        }
+        assert_eq!(grid.locate(-0.01, 0.5), None);
+        assert_eq!(grid.locate(0.5, 0.91), None);
+        assert_eq!(grid.locate(Real::NAN, 0.5), None);
     }
 
     #[test]
