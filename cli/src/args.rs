@@ -49,6 +49,11 @@ pub enum Command {
     /// Check that a coordinator or worker (default: this host's coordinator, port 50051) is
     /// serving; exits 0 only when it is. For container health checks.
     Health(clothfit_worker::cli::HealthArgs),
+    /// Track the cloth's printed pattern in the fit cameras' colour frames; writes the tracks
+    /// (for a scene's `[tracking]` table) and plots of what each method tracked.
+    Track(TrackArgs),
+    /// Extract silhouettes (masks/) from a scene's colour frames (images/) by colour key.
+    Masks(MasksArgs),
 }
 
 /// Where `clothfit health` looks by default: a coordinator on its default port.
@@ -574,4 +579,45 @@ mod tests {
         let cli = parse(&["synth", "--out", "d", "--log-format", "json"]).unwrap();
         assert_eq!(cli.log_format, LogFormat::Json);
     }
+}
+
+#[derive(Debug, Args)]
+pub struct TrackArgs {
+    /// Scene directory (holding scene.toml and images/).
+    pub scene: PathBuf,
+    /// Tracking methods, comma-separated, or `all`: markers, reference, frame-to-frame,
+    /// multi-reference, lk, uvless, lk-uvless.
+    #[arg(long, default_value = "all", value_delimiter = ',')]
+    pub method: Vec<String>,
+    /// Directory for `<method>.json`, `report.csv` and `plots/tracked.png` (default: the
+    /// scene's `tracks/`).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Track only the first N frames.
+    #[arg(long)]
+    pub frames: Option<u32>,
+    /// Lowe's ratio for descriptor matches.
+    #[arg(long, default_value_t = 0.75)]
+    pub ratio: f32,
+    /// Largest image motion of a feature per frame, px.
+    #[arg(long, default_value_t = 25.0)]
+    pub max_motion_px: f32,
+}
+
+#[derive(Debug, Args)]
+pub struct MasksArgs {
+    /// Scene directory (holding scene.toml and images/).
+    pub scene: PathBuf,
+    /// Background colour as R,G,B (default: the median colour of each frame's border).
+    #[arg(long, value_delimiter = ',', num_args = 3)]
+    pub background: Option<Vec<u8>>,
+    /// A pixel this far (8-bit levels, any channel) from the background is cloth.
+    #[arg(long, default_value_t = 20)]
+    pub threshold: u8,
+    /// A pixel whose hue is this far from the background's is cloth, however dark.
+    #[arg(long, default_value_t = 6)]
+    pub chroma_threshold: u8,
+    /// Replace masks that are already there.
+    #[arg(long)]
+    pub force: bool,
 }

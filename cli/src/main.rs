@@ -39,6 +39,8 @@ fn main() -> ExitCode {
         Command::Cancel(a) => commands::service::cancel(a),
         Command::Demo(a) => commands::demo::run(a),
         Command::Health(a) => clothfit_worker::cli::health(a, args::DEFAULT_COORDINATOR_URL),
+        Command::Track(a) => commands::track::run(a),
+        Command::Masks(a) => commands::masks::run(a),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,6 +5,8 @@ pub mod bench_load;
 pub mod bench_service;
 pub mod demo;
 pub mod fit;
+pub mod masks;
 pub mod service;
 pub mod simulate;
 pub mod synth;
+pub mod track;

@@ -1,0 +1,83 @@
+//! `clothfit track` and `clothfit masks` from the command line: footage in, tracks, report and
+//! plots out; silhouettes extracted when a scene has only colour frames; bad input refused.
+
+use std::path::Path;
+
+use clothfit_cloth::io::{mask_path, read_mask_png};
+use clothfit_cloth::tracks::read_tracks;
+use clothfit_tests::{clothfit, small_scene};
+
+#[test]
+fn track_writes_tracks_report_and_plots_for_every_method() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), 12);
+    let out = tmp.path().join("tracks");
+    let run = clothfit(&["track", &scene, "--out", out.to_str().unwrap()]).success();
+    let methods = [
+        "markers",
+        "reference",
+        "frame-to-frame",
+        "multi-reference",
+        "lk",
+        "uvless",
+        "lk-uvless",
+    ];
+    for method in methods {
+        let tracks = read_tracks(&out.join(format!("{method}.json"))).unwrap();
+        assert_eq!(tracks.method, method);
+        assert_eq!(tracks.frames.len(), 12);
+        assert!(!tracks.is_empty(), "{method}: tracked nothing");
+        assert!(run.stdout().contains(method), "summary lacks {method}");
+    }
+    let report = std::fs::read_to_string(out.join("report.csv")).unwrap();
+    assert_eq!(
+        report.lines().count(),
+        1 + 7 * 12,
+        "a row per method and frame"
+    );
+    for plot in [
+        "tracked.png",
+        "tracked_error_px.png",
+        "tracked_error_mm.png",
+    ] {
+        let image = image::open(out.join("plots").join(plot)).unwrap();
+        assert!(image.width() > 100, "{plot}");
+    }
+}
+
+#[test]
+fn a_scene_with_only_colour_frames_gets_its_masks_extracted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), 3);
+    let dir = Path::new(&scene);
+    let truth = read_mask_png(&mask_path(dir, "cam1", 2)).unwrap();
+    std::fs::remove_dir_all(dir.join("masks")).unwrap();
+    clothfit(&["masks", &scene]).success();
+    let extracted = read_mask_png(&mask_path(dir, "cam1", 2)).unwrap();
+    let (mut both, mut either) = (0u32, 0u32);
+    for y in 0..truth.height() {
+        for x in 0..truth.width() {
+            both += u32::from(truth.get(x, y) && extracted.get(x, y));
+            either += u32::from(truth.get(x, y) || extracted.get(x, y));
+        }
+    }
+    let iou = f64::from(both) / f64::from(either);
+    assert!(iou >= 0.98, "IoU {iou}");
+
+    // Commands that need masks extract them on their own.
+    std::fs::remove_dir_all(dir.join("masks")).unwrap();
+    clothfit(&["track", &scene, "--method", "uvless"]).success();
+    assert!(mask_path(dir, "cam0", 0).is_file());
+}
+
+#[test]
+fn bad_track_input_is_refused_with_a_reason() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), 3);
+    clothfit(&["track", &scene, "--method", "sift-magic"])
+        .failure_mentioning("unknown tracking method `sift-magic`");
+    std::fs::remove_file(Path::new(&scene).join("images/cam0/000001.png")).unwrap();
+    clothfit(&["track", &scene, "--method", "lk"]).failure_mentioning("000001.png: no such file");
+    clothfit(&["track", &tmp.path().join("absent").to_string_lossy()])
+        .failure_mentioning("scene.toml");
+}

@@ -1,0 +1,66 @@
+//! Silhouettes extracted from the synthetic colour frames match the true masks.
+
+use clothfit_cloth::io::write_colour_png;
+use clothfit_cloth::raster::{MaskScore, PixelBox, TexturedParams, TexturedRenderer};
+use clothfit_cloth::scene::InitialPose;
+use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+use clothfit_tracking::{extract_silhouette, read_colour, ColourKey};
+
+fn worst_iou(background_noise: u8) -> f64 {
+    let synth = lift_corner(&LiftCornerParams {
+        resolution: 12,
+        frames: 60,
+        ..LiftCornerParams::default()
+    })
+    .unwrap();
+    let InitialPose::Known(pose) = synth.scene.initial else {
+        panic!("the preset knows its pose")
+    };
+    let (data, frames) = synth.render(&pose).unwrap();
+    let scene = &data.scene;
+    let triangles = scene.grid.triangles();
+    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
+    let mut renderer = TexturedRenderer::new(TexturedParams {
+        background_noise,
+        ..TexturedParams::default()
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let mut worst = f64::INFINITY;
+    for (c, camera) in scene.cameras.iter().enumerate() {
+        for frame in [0, 20, 35, 59] {
+            let image = renderer.render(&camera.camera, &frames[frame], &uvs, &triangles);
+            let path = dir.path().join(format!("{}-{frame}.png", camera.name));
+            write_colour_png(&path, image).unwrap();
+            let extracted =
+                extract_silhouette(&read_colour(&path).unwrap(), &ColourKey::default()).unwrap();
+            let truth = data.mask(c, frame as u32);
+            let all = PixelBox::full(truth.width(), truth.height());
+            let iou = MaskScore::within(&extracted, truth, &all).unwrap().iou();
+            if std::env::var_os("SILHOUETTE_DUMP").is_some() {
+                let out = std::path::Path::new("/tmp/sil");
+                std::fs::create_dir_all(out).unwrap();
+                std::fs::copy(&path, out.join(format!("{}-{frame}.png", camera.name))).unwrap();
+                clothfit_cloth::io::write_mask_png(
+                    &out.join(format!("{}-{frame}-x.png", camera.name)),
+                    &extracted,
+                )
+                .unwrap();
+                clothfit_cloth::io::write_mask_png(
+                    &out.join(format!("{}-{frame}-t.png", camera.name)),
+                    truth,
+                )
+                .unwrap();
+            }
+            assert!(iou >= 0.98, "{} frame {frame}: IoU {iou:.4}", camera.name);
+            worst = worst.min(iou);
+        }
+    }
+    worst
+}
+
+#[test]
+fn colour_key_silhouettes_match_the_true_masks() {
+    let plain = worst_iou(0);
+    let noisy = worst_iou(8);
+    eprintln!("worst IoU: plain background {plain:.4}, noisy background {noisy:.4}");
+}
