@@ -26,8 +26,12 @@ fn small_scene() -> (SceneData, Vec<Vec<Vec3>>, Vec<Vec<Vec3>>, Fabric) {
 #[test]
 fn the_truth_scores_zero_and_an_offset_corner_does_not() {
     let (data, frames, driven, fabric) = small_scene();
-    let mut evaluator =
-        FrameEvaluator::new(&data.scene, &fabric, Arc::new(Observations::new(&data)));
+    let mut evaluator = FrameEvaluator::new(
+        &data.scene,
+        &fabric,
+        &Pose::default(),
+        Arc::new(Observations::new(&data)),
+    );
     // Replaying the true motion from the true start state reproduces the frame exactly.
     let mut state = ClothState::at_rest(frames[0].clone());
     for f in 1..30u32 {

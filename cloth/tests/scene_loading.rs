@@ -386,3 +386,72 @@ fn truth_fabric_round_trips() {
         "{err}"
     );
 }
+
+/// A scene whose `scene.toml` ends with a `[tracking]` table naming `tracks/t.json`, which
+/// holds `json` (or is absent when `json` is `None`).
+fn tracked_scene(json: Option<&str>) -> util::SceneDir {
+    let dir = SceneDirBuilder::new().build();
+    let toml = dir.join("scene.toml");
+    let mut text = std::fs::read_to_string(&toml).expect("scene.toml");
+    text += "\n[tracking]\ntracks = \"tracks/t.json\"\nstiffness = 10.0\n";
+    std::fs::write(&toml, text).expect("write scene.toml");
+    if let Some(json) = json {
+        std::fs::create_dir_all(dir.join("tracks")).expect("mkdir tracks");
+        std::fs::write(dir.join("tracks/t.json"), json).expect("write tracks");
+    }
+    dir
+}
+
+const OBSERVATION: &str =
+    r#"{"anchor":{"rest":{"x":0.2,"z":0.3}},"target":{"point":{"position":[0.2,0.1,0.3]}}}"#;
+
+#[test]
+fn a_scene_without_tracking_loads_no_tracks() {
+    let dir = SceneDirBuilder::new().build();
+    let data = load_scene(dir.path()).expect("valid");
+    assert_eq!((data.scene.tracking, data.tracks), (None, None));
+}
+
+#[test]
+fn tracks_load_and_may_cover_more_frames_than_the_scene() {
+    // Five frames of tracks for a three-frame scene: the extra ones are kept and never used.
+    let frames = vec![format!("[{OBSERVATION}]"); FRAMES as usize + 2].join(",");
+    let dir = tracked_scene(Some(&format!(r#"{{"method":"m","frames":[{frames}]}}"#)));
+    let data = load_scene(dir.path()).expect("valid");
+    let tracks = data.tracks.expect("tracks loaded");
+    assert_eq!((tracks.method.as_str(), tracks.frames.len()), ("m", 5));
+    assert_eq!(tracks.frame(1).len(), 1);
+}
+
+#[test]
+fn a_missing_tracks_file_is_named() {
+    let dir = tracked_scene(None);
+    let err = rejected(dir.path(), &[&display(&dir.join("tracks/t.json"))]);
+    assert!(matches!(err, SceneError::Read { .. }), "{err:?}");
+}
+
+#[test]
+fn a_malformed_tracks_file_is_named() {
+    let dir = tracked_scene(Some(r#"{"method":"m","frames":[[{"anchor":1}]]}"#));
+    let err = rejected(dir.path(), &[&display(&dir.join("tracks/t.json"))]);
+    assert!(matches!(err, SceneError::Tracks(_)), "{err:?}");
+}
+
+#[test]
+fn a_bad_value_in_the_tracks_file_names_the_observation() {
+    let bad = OBSERVATION.replace(
+        r#"{"point":{"position":[0.2,0.1,0.3]}}"#,
+        r#"{"ray":{"origin":[0,2,0],"direction":[0,0,0]}}"#,
+    );
+    let dir = tracked_scene(Some(&format!(
+        r#"{{"method":"m","frames":[[],[{OBSERVATION},{bad}]]}}"#
+    )));
+    let err = rejected(
+        dir.path(),
+        &[
+            &display(&dir.join("tracks/t.json")),
+            "frames[1][1].target.ray.direction",
+        ],
+    );
+    assert!(matches!(err, SceneError::Tracks(_)), "{err:?}");
+}

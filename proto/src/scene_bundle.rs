@@ -32,11 +32,15 @@ pub fn bundle_from_dir(dir: &Path) -> Result<(SceneData, pb::SceneBundle), Scene
             });
         }
     }
+    // Tracks travel as the file's own bytes, so a worker parses and checks exactly what the
+    // coordinator did, and the scene's content hash covers them.
+    let tracks = data.scene.tracking.as_ref().map(|t| &t.tracks);
     let files = data
         .scene
         .driven
         .iter()
         .filter_map(|d| d.trajectory.as_ref())
+        .chain(tracks)
         .map(|rel| {
             Ok(pb::SceneFile {
                 path: rel.to_string_lossy().replace('\\', "/"),

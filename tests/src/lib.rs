@@ -3,6 +3,9 @@
 //! temporary directories.
 
 pub mod cluster;
+mod truth_tracks;
+
+pub use truth_tracks::truth_tracks;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

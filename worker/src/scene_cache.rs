@@ -25,10 +25,14 @@ impl LoadedScene {
             .flatten()
             .map(|m| m.width() as usize * m.height() as usize)
             .sum();
+        let tracks = data.tracks.as_ref().map_or(0, |t| {
+            t.len() * std::mem::size_of::<clothfit_cloth::tracks::Observation>()
+        });
         LoadedScene {
             data,
             observations,
-            bytes: bits / 4,
+            // Tracks are held twice too: in the scene data and in the observations.
+            bytes: bits / 4 + 2 * tracks,
         }
     }
 }

@@ -1,12 +1,13 @@
 //! `clothfit simulate`: a forward run with given fabric and driven motion, scored per camera.
 
 use std::path::Path;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clothfit_cloth::io::{load_scene, read_truth_driven};
 use clothfit_cloth::math::Vec3;
-use clothfit_cloth::pipeline::simulate_frames;
+use clothfit_cloth::pipeline::{simulate_tracked_frames, Attraction};
 use clothfit_cloth::scene::{InitialPose, SceneData};
 use tracing::info;
 
@@ -26,7 +27,10 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             args.scene.join("scene.toml").display()
         );
     };
-    let positions = simulate_frames(scene, &fabric, &pose, &driven).context("simulating")?;
+    // A scene with `[tracking]` is pulled by its tracks here too, as its fits are.
+    let attraction = Attraction::of(&data).map(Arc::new);
+    let positions = simulate_tracked_frames(scene, &fabric, &pose, &driven, attraction)
+        .context("simulating")?;
     let run = RunFrames {
         fabric,
         pose,

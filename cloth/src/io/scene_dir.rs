@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use crate::math::Vec3;
 use crate::raster::BitMask;
 use crate::scene::{Scene, SceneCamera, SceneData, SceneError};
+use crate::tracks::{parse_tracks, Tracks};
 
 use super::csv::rows;
 use super::mask_png::{decode_mask_bytes, MaskReadError};
@@ -107,11 +108,28 @@ pub fn load_scene_from(files: &impl SceneFiles) -> Result<SceneData, SceneError>
                 .transpose()
         })
         .collect::<Result<_, _>>()?;
+    let tracks = scene
+        .tracking
+        .as_ref()
+        .map(|t| load_tracks(files, &t.tracks))
+        .transpose()?;
     Ok(SceneData {
         scene,
         masks,
         trajectories,
+        tracks,
     })
+}
+
+/// Reads the tracks file `rel` names. Frames past the scene's are kept (and never asked
+/// for), so one file can serve shorter cuts of a scene.
+fn load_tracks(files: &impl SceneFiles, rel: &Path) -> Result<Tracks, SceneError> {
+    let path = files.path(rel);
+    let bytes = files.read(rel).map_err(|source| SceneError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    Ok(parse_tracks(&bytes, &path)?)
 }
 
 /// Writes `scene.toml` into `dir` (created if needed); masks and truth are written separately.

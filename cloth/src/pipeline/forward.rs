@@ -1,15 +1,22 @@
+use std::sync::Arc;
+
 use crate::dynamics::{ClothState, SimError, Simulator};
 use crate::math::{Real, Vec3};
 use crate::model::{Fabric, Pose};
 use crate::scene::Scene;
 
+use super::Attraction;
+
 /// A scene's cloth run forward frame by frame: flat at rest in its initial pose at frame 0,
-/// the driven points moved to given targets at each following frame.
+/// the driven points moved to given targets at each following frame, and, with an
+/// [`Attraction`], each frame's tracked features pulling on the cloth.
 #[derive(Clone, Debug)]
 pub struct ForwardRun {
     sim: Simulator,
     frame_dt: Real,
     frame: u32,
+    pose: Pose,
+    attraction: Option<Arc<Attraction>>,
 }
 
 impl ForwardRun {
@@ -22,7 +29,17 @@ impl ForwardRun {
             sim,
             frame_dt: 1.0 / scene.fps,
             frame: 0,
+            pose: *pose,
+            attraction: None,
         }
+    }
+
+    /// The run with `attraction`'s tracks pulling on the cloth from the next frame on (rest
+    /// anchors are placed through the pose the run started in).
+    #[must_use]
+    pub fn with_attraction(mut self, attraction: Option<Arc<Attraction>>) -> ForwardRun {
+        self.attraction = attraction;
+        self
     }
 
     /// The frame the state belongs to.
@@ -46,8 +63,12 @@ impl ForwardRun {
         self.frame = frame;
     }
 
-    /// Advances to the next frame with the driven points at `targets` (in `scene.driven` order).
+    /// Advances to the next frame with the driven points at `targets` (in `scene.driven` order),
+    /// pulled by that frame's tracks when the run has any.
     pub fn advance(&mut self, targets: &[Vec3]) -> Result<(), SimError> {
+        if let Some(attraction) = &self.attraction {
+            attraction.apply(&mut self.sim, &self.pose, self.frame + 1)?;
+        }
         self.sim.advance_frame(self.frame_dt, targets)?;
         self.frame += 1;
         Ok(())
@@ -62,7 +83,18 @@ pub fn simulate_frames(
     pose: &Pose,
     driven: &[Vec<Vec3>],
 ) -> Result<Vec<Vec<Vec3>>, SimError> {
-    let mut run = ForwardRun::new(scene, fabric, pose);
+    simulate_tracked_frames(scene, fabric, pose, driven, None)
+}
+
+/// [`simulate_frames`] with `attraction`'s tracks pulling on the cloth.
+pub fn simulate_tracked_frames(
+    scene: &Scene,
+    fabric: &Fabric,
+    pose: &Pose,
+    driven: &[Vec<Vec3>],
+    attraction: Option<Arc<Attraction>>,
+) -> Result<Vec<Vec<Vec3>>, SimError> {
+    let mut run = ForwardRun::new(scene, fabric, pose).with_attraction(attraction);
     let mut frames = Vec::with_capacity(scene.frames as usize);
     frames.push(run.state().positions.clone());
     for targets in driven.iter().take(scene.frames as usize).skip(1) {

@@ -28,16 +28,24 @@ pub struct FrameEvaluator {
 }
 
 impl FrameEvaluator {
-    /// An evaluator for `scene` made of `fabric`.
-    pub fn new(scene: &Scene, fabric: &Fabric, observations: Arc<Observations>) -> FrameEvaluator {
+    /// An evaluator for `scene` made of `fabric`, whose cloth lay flat in `pose` at frame 0
+    /// (where the tracks' rest anchors are, when the observations hold tracks).
+    pub fn new(
+        scene: &Scene,
+        fabric: &Fabric,
+        pose: &Pose,
+        observations: Arc<Observations>,
+    ) -> FrameEvaluator {
+        let run = ForwardRun::new(scene, fabric, pose)
+            .with_attraction(observations.attraction().cloned());
         FrameEvaluator {
-            run: ForwardRun::new(scene, fabric, &Pose::default()),
+            run,
             scorer: FrameScorer::shared(observations),
         }
     }
 
     /// Simulates from `start` (the state at frame `frame − 1`) to `frame` with the driven
-    /// points at `targets`, and returns the fit error there. The reached state is then
+    /// points at `targets` (and frame `frame`'s tracks pulling), and returns the fit error there. The reached state is then
     /// [`FrameEvaluator::state`].
     pub fn evaluate(
         &mut self,

@@ -1,9 +1,11 @@
 //! Runs a scene: its cloth forward through the frames, and the silhouettes scored per camera.
 
+mod attraction;
 mod forward;
 mod frame_evaluator;
 mod scorer;
 
-pub use forward::{render_masks, simulate_frames, ForwardRun};
+pub use attraction::Attraction;
+pub use forward::{render_masks, simulate_frames, simulate_tracked_frames, ForwardRun};
 pub use frame_evaluator::{EvaluationError, FrameEvaluator};
 pub use scorer::{fit_error, CameraFrameScore, FrameScorer, Observations};

@@ -5,8 +5,10 @@ use crate::math::{Real, Vec3};
 use crate::raster::{BitMask, MaskScore, ObservedMask, RasterError, SilhouetteRenderer};
 use crate::scene::{CameraUse, SceneData};
 
+use super::Attraction;
+
 /// A scene's cameras and observed silhouettes, prepared for scoring (bounding boxes and areas
-/// precomputed) and shared between scorers.
+/// precomputed) and shared between scorers, and its tracks when it has any.
 #[derive(Debug)]
 pub struct Observations {
     triangles: Vec<[u32; 3]>,
@@ -14,6 +16,7 @@ pub struct Observations {
     usage: Vec<CameraUse>,
     /// `masks[camera][frame]`.
     masks: Vec<Vec<ObservedMask>>,
+    attraction: Option<Arc<Attraction>>,
 }
 
 impl Observations {
@@ -29,7 +32,13 @@ impl Observations {
                 .iter()
                 .map(|frames| frames.iter().cloned().map(ObservedMask::new).collect())
                 .collect(),
+            attraction: Attraction::of(data).map(Arc::new),
         }
+    }
+
+    /// The tracks that pull on the cloth while it is simulated, if the scene has any.
+    pub fn attraction(&self) -> Option<&Arc<Attraction>> {
+        self.attraction.as_ref()
     }
 
     /// Indices of the cameras the fit uses.

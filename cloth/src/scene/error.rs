@@ -3,6 +3,7 @@ use std::path::PathBuf;
 use crate::camera::CameraError;
 use crate::math::Real;
 use crate::model::FabricParam;
+use crate::tracks::TracksError;
 
 /// Why a scene directory, one of its files, or an exported file was rejected.
 ///
@@ -236,6 +237,10 @@ pub enum SceneError {
         line: usize,
         frame: u32,
     },
+    /// A tracks file that is not valid JSON of the tracks format, or holds a bad value (the
+    /// error names the file and, where it can, the observation and field).
+    #[error(transparent)]
+    Tracks(#[from] TracksError),
     /// Data handed to a writer that cannot form a valid file (e.g. a triangle index past the
     /// vertex list).
     #[error("{}: {reason}", path.display())]

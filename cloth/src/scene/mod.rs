@@ -41,6 +41,7 @@ mod scene_camera;
 mod scene_data;
 mod scene_file;
 mod toml_location;
+mod tracking_settings;
 mod validate;
 
 #[cfg(test)]
@@ -53,5 +54,6 @@ pub use result::{CameraScore, FrameResult, RunResult};
 pub use scene::{InitialPose, Scene};
 pub use scene_camera::{CameraUse, SceneCamera};
 pub use scene_data::SceneData;
+pub use tracking_settings::TrackingSettings;
 
 pub(crate) use toml_location::parse_error;

@@ -6,7 +6,7 @@ use crate::model::{ClothGrid, Fabric, Pose};
 
 use super::scene_file::SceneFile;
 use super::toml_location::parse_error;
-use super::{DrivenPoint, FreeParam, SceneCamera, SceneError};
+use super::{DrivenPoint, FreeParam, SceneCamera, SceneError, TrackingSettings};
 
 /// How the cloth lies at frame 0.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -40,6 +40,9 @@ pub struct Scene {
     /// In `[[camera]]` order; at least one has `use = "fit"`.
     pub cameras: Vec<SceneCamera>,
     pub sim: SimParams,
+    /// `[tracking]`: tracks that pull on the cloth while it is simulated; `None` (no table)
+    /// simulates without attractors.
+    pub tracking: Option<TrackingSettings>,
 }
 
 impl Scene {

@@ -1,5 +1,6 @@
 use crate::math::Vec3;
 use crate::raster::BitMask;
+use crate::tracks::Tracks;
 
 use super::Scene;
 
@@ -12,6 +13,8 @@ pub struct SceneData {
     /// Known driven-point positions, `trajectories[driven][frame]`, in `scene.driven` order;
     /// `None` for a point whose motion is to be fitted.
     pub trajectories: Vec<Option<Vec<Vec3>>>,
+    /// The tracks `scene.tracking` names, when it names any.
+    pub tracks: Option<Tracks>,
 }
 
 impl SceneData {

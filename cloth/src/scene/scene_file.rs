@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use serde::de::{self, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
+use crate::dynamics::AttractionLaw;
 use crate::math::Real;
 use crate::model::Fabric;
 
@@ -29,6 +30,8 @@ pub(crate) struct SceneFile {
     pub driven: Vec<DrivenTable>,
     #[serde(default, rename = "camera")]
     pub cameras: Vec<CameraTable>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracking: Option<TrackingTable>,
 }
 
 /// `[scene]`.
@@ -180,4 +183,48 @@ pub(crate) struct CameraTable {
     pub calib: Option<String>,
     #[serde(rename = "use", default)]
     pub usage: CameraUse,
+}
+
+/// `[tracking]`: tracked features that pull on the cloth (attraction springs).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct TrackingTable {
+    /// The tracks file, relative to the scene directory.
+    pub tracks: PathBuf,
+    #[serde(default)]
+    pub law: LawName,
+    pub stiffness: Real,
+    /// m; absent means `Attractor::DEFAULT_SOFTENING`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub softening: Option<Real>,
+}
+
+/// `law = "linear" | "reciprocal" | "inverse-square"`: the names of `AttractionLaw`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub(crate) enum LawName {
+    #[default]
+    Linear,
+    Reciprocal,
+    InverseSquare,
+}
+
+impl From<LawName> for AttractionLaw {
+    fn from(law: LawName) -> AttractionLaw {
+        match law {
+            LawName::Linear => AttractionLaw::Linear,
+            LawName::Reciprocal => AttractionLaw::Reciprocal,
+            LawName::InverseSquare => AttractionLaw::InverseSquare,
+        }
+    }
+}
+
+impl From<AttractionLaw> for LawName {
+    fn from(law: AttractionLaw) -> LawName {
+        match law {
+            AttractionLaw::Linear => LawName::Linear,
+            AttractionLaw::Reciprocal => LawName::Reciprocal,
+            AttractionLaw::InverseSquare => LawName::InverseSquare,
+        }
+    }
 }

@@ -767,3 +767,106 @@ fn self_collision_round_trips() {
     assert_round_trips(&scene);
     assert!(scene.to_toml_string().contains("self_collision = true"));
 }
+
+/// The fixture with a `[tracking]` table of `body` appended.
+fn with_tracking(body: &str) -> String {
+    format!("{FIXTURE}\n[tracking]\n{body}\n")
+}
+
+#[test]
+fn tracking_is_absent_by_default() {
+    assert_eq!(parse(FIXTURE).unwrap().tracking, None);
+}
+
+#[test]
+fn tracking_defaults_to_a_linear_law_and_the_default_softening() {
+    let s = parse(&with_tracking(
+        "tracks = \"tracks/reference.json\"\nstiffness = 40.0",
+    ))
+    .expect("valid tracking");
+    assert_eq!(
+        s.tracking,
+        Some(TrackingSettings {
+            tracks: "tracks/reference.json".into(),
+            attractor: crate::tracks::AttractorSettings::linear(40.0),
+        })
+    );
+    assert_round_trips(&s);
+}
+
+#[test]
+fn tracking_reads_every_law_and_round_trips() {
+    use crate::dynamics::AttractionLaw;
+    for (name, law) in [
+        ("linear", AttractionLaw::Linear),
+        ("reciprocal", AttractionLaw::Reciprocal),
+        ("inverse-square", AttractionLaw::InverseSquare),
+    ] {
+        let s = parse(&with_tracking(&format!(
+            "tracks = \"t.json\"\nlaw = \"{name}\"\nstiffness = 0.5\nsoftening = 0.02"
+        )))
+        .expect("valid tracking");
+        let a = s.tracking.as_ref().unwrap().attractor;
+        assert_eq!(
+            (a.law, a.stiffness, a.softening),
+            (law, 0.5, 0.02),
+            "{name}"
+        );
+        assert_round_trips(&s);
+    }
+}
+
+#[test]
+fn tracking_stiffness_is_required_and_checked() {
+    let err = rejected(&with_tracking("tracks = \"t.json\""), &["stiffness"]);
+    assert!(matches!(err, SceneError::Parse { .. }), "{err:?}");
+    for bad in ["-1.0", "nan", "inf"] {
+        let err = rejected(
+            &with_tracking(&format!("tracks = \"t.json\"\nstiffness = {bad}")),
+            &["tracking.stiffness"],
+        );
+        assert_invalid_value(&err, "tracking.stiffness");
+    }
+    // Zero is allowed: the tracks are loaded but pull with no force.
+    parse(&with_tracking("tracks = \"t.json\"\nstiffness = 0.0")).expect("zero stiffness");
+}
+
+#[test]
+fn tracking_softening_must_be_positive_and_finite() {
+    for bad in ["0.0", "-0.01", "nan"] {
+        let err = rejected(
+            &with_tracking(&format!(
+                "tracks = \"t.json\"\nstiffness = 1.0\nsoftening = {bad}"
+            )),
+            &["tracking.softening"],
+        );
+        assert_invalid_value(&err, "tracking.softening");
+    }
+}
+
+#[test]
+fn tracking_path_is_required_and_stays_inside_the_scene() {
+    let err = rejected(&with_tracking("stiffness = 1.0"), &["tracks"]);
+    assert!(matches!(err, SceneError::Parse { .. }), "{err:?}");
+    for bad in ["", "../t.json", "/abs/t.json", "./t.json"] {
+        let err = rejected(
+            &with_tracking(&format!("tracks = {bad:?}\nstiffness = 1.0")),
+            &["tracking.tracks"],
+        );
+        assert_invalid_value(&err, "tracking.tracks");
+    }
+}
+
+#[test]
+fn tracking_rejects_unknown_fields_and_laws() {
+    let err = rejected(
+        &with_tracking("tracks = \"t.json\"\nstiffness = 1.0\nstifness = 2.0"),
+        &["stifness"],
+    );
+    assert_parse_error(&err, "tracking.stifness");
+    let err = rejected(
+        &with_tracking("tracks = \"t.json\"\nstiffness = 1.0\nlaw = \"quadratic\""),
+        &["quadratic"],
+    );
+    assert!(matches!(err, SceneError::Parse { .. }), "{err:?}");
+}

@@ -1,18 +1,22 @@
 //! `SceneFile` → `Scene`: every check that types alone cannot make, and the way back.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
 use crate::camera::{Camera, CameraError};
-use crate::dynamics::{SelfCollisionParams, SimParams, Substeps};
+use crate::dynamics::{Attractor, SelfCollisionParams, SimParams, Substeps};
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::{ClothGrid, FabricParam, Pose};
+use crate::tracks::AttractorSettings;
 
 use super::scene_file::{
     BoundsTable, CameraTable, ClothTable, DrivenTable, FitTable, InitialMode, SceneFile,
-    SceneTable, SimulationTable, SubstepsValue,
+    SceneTable, SimulationTable, SubstepsValue, TrackingTable,
 };
-use super::{CameraUse, DrivenPoint, FreeParam, InitialPose, Scene, SceneCamera, SceneError};
+use super::{
+    CameraUse, DrivenPoint, FreeParam, InitialPose, Scene, SceneCamera, SceneError,
+    TrackingSettings,
+};
 
 /// Substep cap for `substeps = "adaptive"` when `max_substeps` is omitted.
 pub(crate) const DEFAULT_MAX_SUBSTEPS: u32 = 64;
@@ -57,6 +61,7 @@ impl SceneFile {
         };
         let driven = v.driven(&grid, self.driven)?;
         let cameras = v.cameras(&grid, &initial, self.cameras)?;
+        let tracking = self.tracking.map(|t| v.tracking(t)).transpose()?;
 
         Ok(Scene {
             name,
@@ -70,6 +75,7 @@ impl SceneFile {
             driven,
             cameras,
             sim,
+            tracking,
         })
     }
 }
@@ -182,6 +188,37 @@ impl Validator<'_> {
         Ok(c.self_collision
             .unwrap_or(false)
             .then_some(SelfCollisionParams { thickness }))
+    }
+
+    /// `[tracking]`. The path must stay inside the scene directory so that the file can travel
+    /// with the scene to workers.
+    fn tracking(&self, t: TrackingTable) -> Result<TrackingSettings, SceneError> {
+        let inside = t
+            .tracks
+            .components()
+            .all(|c| matches!(c, Component::Normal(_)));
+        if t.tracks.as_os_str().is_empty() || !inside {
+            return Err(self.invalid(
+                "tracking.tracks",
+                &t.tracks,
+                "must be a relative path inside the scene directory",
+            ));
+        }
+        if !(t.stiffness.is_finite() && t.stiffness >= 0.0) {
+            return Err(self.invalid("tracking.stiffness", t.stiffness, "must be finite and >= 0"));
+        }
+        let softening = t.softening.unwrap_or(Attractor::DEFAULT_SOFTENING);
+        if !(softening.is_finite() && softening > 0.0) {
+            return Err(self.invalid("tracking.softening", softening, "must be finite and > 0"));
+        }
+        Ok(TrackingSettings {
+            tracks: t.tracks,
+            attractor: AttractorSettings {
+                law: t.law.into(),
+                stiffness: t.stiffness,
+                softening,
+            },
+        })
     }
 
     fn bounds(&self, table: BTreeMap<String, BoundsTable>) -> Result<Vec<FreeParam>, SceneError> {
@@ -505,6 +542,12 @@ impl From<&Scene> for SceneFile {
                     usage: c.usage,
                 })
                 .collect(),
+            tracking: s.tracking.as_ref().map(|t| TrackingTable {
+                tracks: t.tracks.clone(),
+                law: t.attractor.law.into(),
+                stiffness: t.attractor.stiffness,
+                softening: Some(t.attractor.softening),
+            }),
         }
     }
 }

@@ -65,6 +65,7 @@ impl SynthScene {
                 scene: self.scene.clone(),
                 masks,
                 trajectories,
+                tracks: None,
             },
             positions,
         ))
@@ -117,6 +118,7 @@ pub fn lift_corner(params: &LiftCornerParams) -> Result<SynthScene, CameraError>
         }],
         cameras: cameras(params.image_size)?,
         sim: SimParams::default(),
+        tracking: None,
     };
     let path = CornerPath::new(params.seed);
     let last = (scene.frames.max(2) - 1) as Real;

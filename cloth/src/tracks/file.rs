@@ -29,11 +29,17 @@ pub enum TracksError {
 /// Reads and checks a tracks file (JSON): every coordinate finite, every ray direction
 /// non-zero.
 pub fn read_tracks(path: &Path) -> Result<Tracks, TracksError> {
-    let text = std::fs::read_to_string(path).map_err(|source| TracksError::Io {
+    let bytes = std::fs::read(path).map_err(|source| TracksError::Io {
         path: path.to_owned(),
         source,
     })?;
-    let tracks: Tracks = serde_json::from_str(&text).map_err(|source| TracksError::Json {
+    parse_tracks(&bytes, path)
+}
+
+/// Parses and checks the contents of a tracks file, as [`read_tracks`] does; `path` only names
+/// it in errors (the bytes may have come from anywhere, e.g. a scene sent over the network).
+pub fn parse_tracks(bytes: &[u8], path: &Path) -> Result<Tracks, TracksError> {
+    let tracks: Tracks = serde_json::from_slice(bytes).map_err(|source| TracksError::Json {
         path: path.to_owned(),
         source,
     })?;

@@ -7,7 +7,7 @@ mod attach;
 mod file;
 
 pub use attach::{frame_attractors, AttractorSettings};
-pub use file::{read_tracks, write_tracks, TracksError};
+pub use file::{parse_tracks, read_tracks, write_tracks, TracksError};
 
 use serde::{Deserialize, Serialize};
 

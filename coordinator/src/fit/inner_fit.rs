@@ -48,6 +48,7 @@ pub fn fit_frames(
     let evaluator = Arc::new(Mutex::new(FrameEvaluator::new(
         scene,
         fabric,
+        pose,
         Arc::clone(observations),
     )));
     let start = ClothState::at_rest(scene.grid.flat_positions(pose));
@@ -128,7 +129,7 @@ pub fn replay(
     pose: &Pose,
     driven: &[Vec<Vec3>],
 ) -> Result<Vec<Vec<Vec3>>, String> {
-    let mut evaluator = FrameEvaluator::new(scene, fabric, Arc::clone(observations));
+    let mut evaluator = FrameEvaluator::new(scene, fabric, pose, Arc::clone(observations));
     let mut state = ClothState::at_rest(scene.grid.flat_positions(pose));
     let mut positions = vec![state.positions.clone()];
     for (frame, targets) in (1..).zip(driven.iter().skip(1)) {

@@ -50,7 +50,14 @@ pub fn estimate_pose(
     observations: &Arc<Observations>,
     config: &PoseSearchConfig,
 ) -> PoseEstimate {
-    let mut evaluator = FrameEvaluator::new(scene, &Fabric::default(), Arc::clone(observations));
+    // Only frame 0's flat poses are scored here, never simulated, so the evaluator's own pose
+    // (and with it the tracks' anchors) plays no part.
+    let mut evaluator = FrameEvaluator::new(
+        scene,
+        &Fabric::default(),
+        &Pose::default(),
+        Arc::clone(observations),
+    );
     let (w, h) = (scene.grid.width, scene.grid.height);
     let pose_of = |cx: Real, cz: Real, yaw: Real| {
         let p = Pose {

@@ -1,0 +1,13 @@
+use std::path::PathBuf;
+
+use crate::tracks::AttractorSettings;
+
+/// A scene's `[tracking]` table: which tracks file pulls on the cloth, and how hard.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackingSettings {
+    /// The tracks file, relative to the scene directory (only plain components, so that it
+    /// can travel with the scene), e.g. `tracks/reference.json`.
+    pub tracks: PathBuf,
+    /// The law, stiffness and softening of every observation's attractor.
+    pub attractor: AttractorSettings,
+}
