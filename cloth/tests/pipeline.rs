@@ -5,9 +5,12 @@ use std::sync::Arc;
 use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_cloth::pipeline::{FrameEvaluator, FrameScorer, Observations};
-use clothfit_cloth::scene::SceneData;
+use clothfit_cloth::pipeline::{
+    simulate_frames, simulate_tracked_frames, Attraction, FrameEvaluator, FrameScorer, Observations,
+};
+use clothfit_cloth::scene::{SceneData, TrackingSettings};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+use clothfit_cloth::tracks::{Anchor, AttractorSettings, Observation, Target, Tracks};
 
 /// A small synthetic scene: its data, its true positions per frame, its true corner motion and
 /// fabric.
@@ -66,4 +69,73 @@ fn the_fit_error_counts_fit_cameras_only() {
         "the validation camera sees the shift too"
     );
     assert_eq!(scorer.fit_error(10, &shifted).unwrap(), fit_only);
+}
+
+/// The small scene with one marker holding the corner opposite the driven one up in the air
+/// from frame 1 on.
+fn tracked(data: &SceneData) -> SceneData {
+    let grid = &data.scene.grid;
+    let marker = Observation {
+        feature: Some(0),
+        anchor: Anchor::Rest {
+            x: grid.width,
+            z: grid.height,
+        },
+        target: Target::Point {
+            position: [grid.width, 0.5, grid.height],
+        },
+    };
+    let mut data = data.clone();
+    data.scene.tracking = Some(TrackingSettings {
+        tracks: "tracks/t.json".into(),
+        attractor: AttractorSettings::linear(20.0),
+    });
+    data.tracks = Some(Tracks {
+        method: "test".into(),
+        frames: vec![vec![], vec![marker; 1], vec![marker; 1]],
+    });
+    data
+}
+
+#[test]
+fn tracks_pull_the_cloth_and_only_a_scene_with_them_is_pulled() {
+    let (data, frames, driven, fabric) = small_scene();
+    assert_eq!(Attraction::of(&data), None);
+    let pose = Pose::default();
+    let plain = simulate_tracked_frames(&data.scene, &fabric, &pose, &driven, None).unwrap();
+    assert_eq!(plain, frames, "no attraction: the run is the untracked one");
+    assert_eq!(
+        plain,
+        simulate_frames(&data.scene, &fabric, &pose, &driven).unwrap()
+    );
+
+    let data = tracked(&data);
+    let attraction = Attraction::of(&data).map(Arc::new);
+    assert!(attraction.is_some());
+    let pulled = simulate_tracked_frames(&data.scene, &fabric, &pose, &driven, attraction).unwrap();
+    let corner = data
+        .scene
+        .grid
+        .index(data.scene.grid.nu - 1, data.scene.grid.nv - 1);
+    assert_eq!(pulled[0], frames[0], "frame 0 lies flat either way");
+    for f in 1..3 {
+        assert!(
+            pulled[f][corner].y > frames[f][corner].y + 1e-4,
+            "frame {f}: corner at y = {} pulled, {} not",
+            pulled[f][corner].y,
+            frames[f][corner].y
+        );
+    }
+
+    // The fit's evaluator runs the same pulled simulation.
+    let mut evaluator = FrameEvaluator::new(
+        &data.scene,
+        &fabric,
+        &pose,
+        Arc::new(Observations::new(&data)),
+    );
+    evaluator
+        .evaluate(1, &ClothState::at_rest(frames[0].clone()), &driven[1])
+        .unwrap();
+    assert_eq!(evaluator.state().positions, pulled[1]);
 }
