@@ -201,6 +201,9 @@ pub enum BenchCommand {
     /// Load the service: submit many small jobs at once to a coordinator process with worker
     /// processes on loopback, and report throughput and the coordinator's peak memory.
     Load(BenchLoadArgs),
+    /// Fit a tracked scene with attraction springs of each law over a range of stiffnesses,
+    /// for each tracking method, against the same fit without them.
+    Attractors(BenchAttractorsArgs),
 }
 
 #[derive(Debug, Args)]
@@ -620,4 +623,33 @@ pub struct MasksArgs {
     /// Replace masks that are already there.
     #[arg(long)]
     pub force: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchAttractorsArgs {
+    /// A synthetic scene directory with colour frames and truth (from `clothfit synth`).
+    pub scene: PathBuf,
+    /// Tracking methods whose tracks pull on the cloth (tracked first when the scene's
+    /// `tracks/<method>.json` is missing).
+    #[arg(long, default_value = "markers,reference,uvless", value_delimiter = ',')]
+    pub methods: Vec<String>,
+    /// Attraction laws: linear, reciprocal, inverse-square.
+    #[arg(long, default_value = "linear,reciprocal,inverse-square", value_delimiter = ',')]
+    pub laws: Vec<String>,
+    /// Stiffnesses k of the law (N/m, N·m or N·m²).
+    #[arg(long, default_value = "0.01,0.1,1,10,100,1000", value_delimiter = ',')]
+    pub stiffness: Vec<f64>,
+    /// Fit only the first N frames.
+    #[arg(long, default_value_t = 30)]
+    pub frames: u32,
+    /// Fabric candidates per fit (1: the scene's start fabric, so that only the attractors
+    /// change between fits).
+    #[arg(long, default_value_t = 1)]
+    pub max_evaluations: u64,
+    /// Threads per fit.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub threads: u32,
+    /// Directory for attractors.csv and plots (default: bench-attractors).
+    #[arg(long, default_value = "bench-attractors")]
+    pub out: PathBuf,
 }

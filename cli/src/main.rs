@@ -8,6 +8,7 @@ mod fabric_spec;
 mod output;
 mod plots;
 mod run_writer;
+mod scene_input;
 
 use std::process::ExitCode;
 
@@ -30,6 +31,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Fit(a)) => commands::bench::run_fit(a),
         Command::Bench(BenchCommand::Service(a)) => commands::bench_service::run(a),
         Command::Bench(BenchCommand::Load(a)) => commands::bench_load::run(a),
+        Command::Bench(BenchCommand::Attractors(a)) => commands::bench_attractors::run(a),
         Command::Coordinator(a) => commands::service::run_coordinator(a),
         Command::Worker(a) => clothfit_worker::cli::run(a.clone()),
         Command::Submit(a) => commands::service::submit(a),

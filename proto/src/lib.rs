@@ -14,7 +14,7 @@ mod generated {
 
 pub use convert::{finite, frames_of, required, ConversionError};
 pub use generated::*;
-pub use scene_bundle::{bundle_files, bundle_from_dir, scene_id};
+pub use scene_bundle::{bundle_files, bundle_from_dir, bundle_from_prepared, scene_id};
 
 /// The encoded file-descriptor set of the API, for `tonic-reflection`.
 pub const FILE_DESCRIPTOR_SET: &[u8] =

@@ -4,7 +4,9 @@
 use std::collections::BTreeMap;
 use std::path::{Component, Path, PathBuf};
 
-use clothfit_cloth::io::{load_scene, mask_file, mask_path, InMemoryScene, SCENE_FILE};
+use clothfit_cloth::io::{
+    load_scene_from, mask_file, mask_path, InMemoryScene, PreparedSceneDir, SCENE_FILE,
+};
 use clothfit_cloth::scene::{SceneData, SceneError};
 use sha2::{Digest, Sha256};
 
@@ -14,14 +16,30 @@ use crate::ConversionError;
 /// Reads a scene directory into a bundle, after loading it in full so that a defect is reported
 /// against the files, before anything is sent.
 pub fn bundle_from_dir(dir: &Path) -> Result<(SceneData, pb::SceneBundle), SceneError> {
-    let data = load_scene(dir)?;
+    let path = dir.join(SCENE_FILE);
+    let bytes = std::fs::read(&path).map_err(|source| SceneError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    let scene_toml = String::from_utf8(bytes).map_err(|e| SceneError::Read {
+        path,
+        source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
+    })?;
+    bundle_from_prepared(dir, scene_toml)
+}
+
+/// [`bundle_from_dir`] with `scene_toml` in place of the directory's `scene.toml` (a front
+/// end's prepared version of it); the other files come from `dir`.
+pub fn bundle_from_prepared(
+    dir: &Path,
+    scene_toml: String,
+) -> Result<(SceneData, pb::SceneBundle), SceneError> {
+    let data = load_scene_from(&PreparedSceneDir {
+        dir,
+        scene_toml: scene_toml.clone(),
+    })?;
     let read =
         |path: PathBuf| std::fs::read(&path).map_err(|source| SceneError::Read { path, source });
-    let scene_toml =
-        String::from_utf8(read(dir.join(SCENE_FILE))?).map_err(|e| SceneError::Read {
-            path: dir.join(SCENE_FILE),
-            source: std::io::Error::new(std::io::ErrorKind::InvalidData, e),
-        })?;
     let mut silhouettes = Vec::new();
     for camera in &data.scene.cameras {
         for frame in 0..data.scene.frames {

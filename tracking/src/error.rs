@@ -18,6 +18,13 @@ pub enum TrackingError {
         field: &'static str,
         reason: String,
     },
+    /// A scene field that tracking-side loading (calibration files) refuses.
+    #[error("{}: {field}: {reason}", path.display())]
+    SceneField {
+        path: PathBuf,
+        field: String,
+        reason: String,
+    },
     #[error(transparent)]
     Scene(#[from] clothfit_cloth::scene::SceneError),
     #[error(transparent)]

@@ -184,26 +184,26 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
     Ok(())
 }
 
-struct Accuracy {
-    stretch_pct: f64,
-    bend_pct: f64,
-    driven_mm: f64,
-    vertex_mm: f64,
-    iou_mean: f64,
-    iou_min: f64,
+pub(crate) struct Accuracy {
+    pub stretch_pct: f64,
+    pub bend_pct: f64,
+    pub driven_mm: f64,
+    pub vertex_mm: f64,
+    pub iou_mean: f64,
+    pub iou_min: f64,
 }
 
 /// What generated a synthetic scene.
-struct Truth<'a> {
-    fabric: &'a Fabric,
-    driven: &'a [Vec<Vec3>],
-    positions: &'a [Vec<Vec3>],
-    grid: &'a ClothGrid,
+pub(crate) struct Truth<'a> {
+    pub fabric: &'a Fabric,
+    pub driven: &'a [Vec<Vec3>],
+    pub positions: &'a [Vec<Vec3>],
+    pub grid: &'a ClothGrid,
 }
 
 /// Accuracy of a fit against the truth. The fit's grid may differ from the truth's: its
 /// vertices are compared with the true surface at the same (u, v).
-fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> Result<Accuracy> {
+pub(crate) fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> Result<Accuracy> {
     let driven_err = driven_errors(&outcome.best.driven, truth.driven);
     let vertex_err: Vec<f64> = outcome
         .best

@@ -40,6 +40,7 @@ fn extract(dir: &Path, key: &ColourKey, force: bool) -> Result<usize> {
     let scene_file = dir.join(SCENE_FILE);
     let text = std::fs::read_to_string(&scene_file)
         .with_context(|| format!("reading {}", scene_file.display()))?;
+    let text = clothfit_tracking::inline_calibrations(dir, &scene_file, &text)?;
     let scene = Scene::from_toml_str(&text, &scene_file)?;
     let mut written = 0;
     for camera in &scene.cameras {

@@ -1,6 +1,7 @@
 //! One module per subcommand, each with a `run`.
 
 pub mod bench;
+pub mod bench_attractors;
 pub mod bench_load;
 pub mod bench_service;
 pub mod demo;

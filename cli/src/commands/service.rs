@@ -12,7 +12,7 @@ use clothfit_coordinator::service::{
 };
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::security::{error_chain, AuthChannel};
-use clothfit_proto::{self as pb, bundle_from_dir};
+use clothfit_proto as pb;
 use clothfit_worker::{serve, WorkerOptions, WorkerService};
 use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
@@ -123,7 +123,7 @@ pub fn job_request(
     estimate_pose: bool,
     options: pb::JobOptions,
 ) -> Result<pb::SubmitJobRequest> {
-    let (data, mut bundle) = bundle_from_dir(scene)?;
+    let (data, mut bundle) = crate::scene_input::bundle(scene)?;
     if estimate_pose {
         let mut scene = data.scene;
         scene.initial = InitialPose::Estimate;

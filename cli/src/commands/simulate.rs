@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use clothfit_cloth::io::{load_scene, read_truth_driven};
+use clothfit_cloth::io::read_truth_driven;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::pipeline::{simulate_tracked_frames, Attraction};
 use clothfit_cloth::scene::{InitialPose, SceneData};
@@ -17,7 +17,7 @@ use crate::run_writer::{print_summary, write_run, RunFrames};
 
 pub fn run(args: &SimulateArgs) -> Result<()> {
     let started = Instant::now();
-    let data = load_scene(&args.scene)?;
+    let data = crate::scene_input::load(&args.scene)?;
     let scene = &data.scene;
     let fabric = fabric_spec::resolve(args.fabric.as_deref(), &scene.fabric, &args.scene)?;
     let driven = driven_motion(args.driven.as_deref(), &data, &args.scene)?;

@@ -5,7 +5,6 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use clothfit_cloth::io::load_scene;
 use clothfit_cloth::tracks::write_tracks;
 use clothfit_tracking::{
     frame_quality, track, Footage, FrameQuality, Method, TrackerParams, TruthMeshes,
@@ -23,8 +22,7 @@ struct MethodReport {
 
 pub fn run(args: &TrackArgs) -> Result<()> {
     let methods = parse_methods(&args.method)?;
-    super::masks::ensure_masks(&args.scene)?;
-    let mut data = load_scene(&args.scene)?;
+    let mut data = crate::scene_input::load(&args.scene)?;
     if let Some(n) = args.frames {
         anyhow::ensure!(
             n >= 2,

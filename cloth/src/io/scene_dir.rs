@@ -62,6 +62,27 @@ impl SceneFiles for SceneDir<'_> {
     }
 }
 
+/// A scene directory on disk whose `scene.toml` is replaced by `scene_toml`: the file as a
+/// front end prepared it (e.g. with calibration files put inline).
+pub struct PreparedSceneDir<'a> {
+    pub dir: &'a Path,
+    pub scene_toml: String,
+}
+
+impl SceneFiles for PreparedSceneDir<'_> {
+    fn path(&self, rel: &Path) -> PathBuf {
+        self.dir.join(rel)
+    }
+
+    fn read(&self, rel: &Path) -> std::io::Result<Vec<u8>> {
+        if rel == Path::new(SCENE_FILE) {
+            Ok(self.scene_toml.clone().into_bytes())
+        } else {
+            std::fs::read(self.dir.join(rel))
+        }
+    }
+}
+
 /// A scene's files held in memory, keyed by their path relative to the scene; errors name
 /// them under `origin` (e.g. "submitted scene").
 #[derive(Clone, Debug, Default)]

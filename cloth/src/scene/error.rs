@@ -139,9 +139,10 @@ pub enum SceneError {
         #[source]
         source: CameraError,
     },
-    /// `calib = "…"` (an OpenCV calibration file) is not supported yet.
+    /// `calib = "…"` (an OpenCV calibration file) reached the core unresolved: the `clothfit`
+    /// command reads such files with OpenCV and puts their values inline first.
     #[error(
-        "{}: camera[{index}].calib = {calib:?} (camera {name:?}): calibration files are not supported yet; give K, dist, R and t inline",
+        "{}: camera[{index}].calib = {calib:?} (camera {name:?}): calibration files are read by the clothfit command, which puts them inline; here give K, dist, R and t inline",
         file.display()
     )]
     CalibNotSupported {

@@ -465,12 +465,12 @@ fn missing_extrinsics() {
 }
 
 #[test]
-fn calib_files_are_not_supported_yet() {
+fn calib_files_are_left_to_the_front_end() {
     let text = edit(
         "use = \"validate\"",
         "use = \"validate\"\ncalib = \"calib/side.yml\"",
     );
-    let err = rejected(&text, &["camera[1].calib", "side", "not supported yet"]);
+    let err = rejected(&text, &["camera[1].calib", "side", "puts them inline"]);
     assert!(
         matches!(err, SceneError::CalibNotSupported { index: 1, .. }),
         "{err:?}"
