@@ -57,18 +57,19 @@ cleanup() {
 trap cleanup EXIT
 
 # ---- host binaries, staged (stripped) for the prebuilt images ----
-# The binaries `cargo test --workspace` builds (test profile, optimised; the worker's for its
-# integration tests): after scripts/test.sh this compiles nothing. A plain `cargo build`
+# The binaries `cargo test --workspace` builds (test profile, optimised; the coordinator's and
+# the worker's for their integration tests): after scripts/test.sh this compiles nothing. A plain `cargo build`
 # would resolve features without the dev-dependencies and compile the workspace again.
-log "building clothfit and clothfit-worker (cargo test --no-run)"
+log "building clothfit, clothfit-coordinator and clothfit-worker (cargo test --no-run)"
 cargo test --workspace --locked --no-run >"$work/cargo.log" 2>&1 || { tail -n 30 "$work/cargo.log" >&2; fail "cargo test --no-run"; }
 bin_dir="target/debug"
 stage() { # stage BINARY DIR
     install -D -m 0755 "$bin_dir/$1" "docker/dist/$2/$1"
     if command -v strip >/dev/null 2>&1; then strip "docker/dist/$2/$1"; fi
 }
-stage clothfit coordinator
+stage clothfit-coordinator coordinator
 stage clothfit-worker worker
+# The host's front end submits and fetches the job, and makes the reference fit.
 clothfit="$bin_dir/clothfit"
 
 # ---- images ----

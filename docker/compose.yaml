@@ -32,7 +32,6 @@ services:
       target: ${CLOTHFIT_TARGET:-runtime}
       args: *build-args
     command:
-      - coordinator
       - --listen=0.0.0.0:50051
       - --data=/var/lib/clothfit
       - --heartbeat-ms=${CLOTHFIT_HEARTBEAT_MS:-1000}
@@ -50,7 +49,7 @@ services:
       - "${CLOTHFIT_PORT:-50051}:50051"
       # A metrics port, once there is one, is published here too.
     healthcheck:
-      test: ["CMD", "clothfit", "health", "--timeout-ms", "2000"]
+      test: ["CMD", "clothfit-coordinator", "health", "--timeout-ms", "2000"]
       interval: 5s
       timeout: 3s
       retries: 3

@@ -3,7 +3,9 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use clothfit_worker::security_args::{ClientSecurityArgs, ServiceSecurityArgs};
+use clothfit_coordinator::cli::CoordinatorArgs;
+use clothfit_proto::health::HealthArgs;
+use clothfit_proto::security_args::ClientSecurityArgs;
 
 /// Fit a mass-spring cloth simulation to multi-camera silhouettes.
 #[derive(Debug, Parser)]
@@ -16,7 +18,7 @@ pub struct Cli {
     pub log_format: LogFormat,
 }
 
-pub use clothfit_worker::cli::LogFormat;
+pub use clothfit_proto::logging::LogFormat;
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
@@ -48,11 +50,11 @@ pub enum Command {
     Demo(DemoArgs),
     /// Check that a coordinator or worker (default: this host's coordinator, port 50051) is
     /// serving; exits 0 only when it is. For container health checks.
-    Health(clothfit_worker::cli::HealthArgs),
+    Health(HealthArgs),
 }
 
 /// Where `clothfit health` looks by default: a coordinator on its default port.
-pub const DEFAULT_COORDINATOR_URL: &str = "http://127.0.0.1:50051";
+pub use clothfit_coordinator::cli::DEFAULT_COORDINATOR_URL;
 
 /// Where the coordinator is.
 #[derive(Debug, Args, Clone)]
@@ -77,45 +79,6 @@ impl ConnectArgs {
             security: ClientSecurityArgs::default(),
         }
     }
-}
-
-#[derive(Debug, Args)]
-pub struct CoordinatorArgs {
-    /// Address to serve on (port 0 picks a free port).
-    #[arg(long, default_value = "127.0.0.1:50051")]
-    pub listen: std::net::SocketAddr,
-    /// Directory of the job store; jobs survive restarts through it.
-    #[arg(long)]
-    pub data: PathBuf,
-    /// How often workers heartbeat, ms.
-    #[arg(long, default_value_t = 1000)]
-    pub heartbeat_ms: u64,
-    /// Drop a worker silent this long, ms, and move its work.
-    #[arg(long, default_value_t = 5000)]
-    pub worker_timeout_ms: u64,
-    /// Longest one evaluation may take on a worker before it moves to another, s.
-    #[arg(long, default_value_t = 900.0)]
-    pub eval_deadline_s: f64,
-    /// Largest gRPC message accepted or sent, MiB (a submitted scene travels in one).
-    #[arg(long, default_value_t = 256)]
-    pub max_message_mib: usize,
-    /// TLS for this server (--tls-cert, --tls-key, --tls-client-ca), for reaching the workers
-    /// (--tls-ca, --tls-client-cert, --tls-client-key), and the cluster token.
-    #[command(flatten)]
-    pub security: ServiceSecurityArgs,
-    /// Largest submitted scene (silhouettes + files + scene.toml), MiB; at most
-    /// --max-message-mib. Bigger scenes are refused with ResourceExhausted.
-    #[arg(long, default_value_t = 128, value_parser = clap::value_parser!(u64).range(1..))]
-    pub max_scene_mib: u64,
-    /// Most unfinished jobs at once; further submissions are refused with ResourceExhausted.
-    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
-    pub max_jobs: u32,
-    /// Most candidates one job keeps queued for the workers; the job waits for room beyond.
-    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u32).range(1..))]
-    pub max_queued: u32,
-    /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks a free port).
-    #[arg(long)]
-    pub metrics_listen: Option<std::net::SocketAddr>,
 }
 
 #[derive(Debug, Args)]
@@ -515,39 +478,13 @@ mod tests {
     }
 
     #[test]
-    fn coordinator_limits_and_metrics_flags() {
-        let Command::Coordinator(c) = parse(&["coordinator", "--data", "d"]).unwrap().command
-        else {
-            panic!("not coordinator")
-        };
-        assert_eq!((c.max_scene_mib, c.max_jobs, c.max_queued), (128, 64, 64));
-        assert_eq!(c.metrics_listen, None);
-        let cli = parse(&[
-            "coordinator",
-            "--data",
-            "d",
-            "--max-scene-mib",
-            "8",
-            "--max-jobs",
-            "2",
-            "--max-queued",
-            "3",
-            "--metrics-listen",
-            "127.0.0.1:0",
-        ]);
+    fn coordinator_takes_the_coordinator_binarys_flags() {
+        let cli = parse(&["coordinator", "--data", "d", "--max-jobs", "2"]);
         let Command::Coordinator(c) = cli.unwrap().command else {
             panic!("not coordinator")
         };
-        assert_eq!((c.max_scene_mib, c.max_jobs, c.max_queued), (8, 2, 3));
-        assert_eq!(c.metrics_listen, Some("127.0.0.1:0".parse().unwrap()));
-        for bad in [
-            ["--max-jobs", "0"],
-            ["--max-queued", "0"],
-            ["--max-scene-mib", "0"],
-            ["--metrics-listen", "localhost"],
-        ] {
-            assert!(parse(&["coordinator", "--data", "d", bad[0], bad[1]]).is_err());
-        }
+        assert_eq!((c.data, c.max_jobs), (PathBuf::from("d"), 2));
+        assert!(parse(&["coordinator", "--data", "d", "--max-jobs", "0"]).is_err());
     }
 
     #[test]

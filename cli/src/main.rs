@@ -30,7 +30,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Fit(a)) => commands::bench::run_fit(a),
         Command::Bench(BenchCommand::Service(a)) => commands::bench_service::run(a),
         Command::Bench(BenchCommand::Load(a)) => commands::bench_load::run(a),
-        Command::Coordinator(a) => commands::service::run_coordinator(a),
+        Command::Coordinator(a) => clothfit_coordinator::cli::run(a),
         Command::Worker(a) => clothfit_worker::cli::run(a.clone()),
         Command::Submit(a) => commands::service::submit(a),
         Command::Watch(a) => commands::service::watch(a),
@@ -38,7 +38,8 @@ fn main() -> ExitCode {
         Command::Jobs(a) => commands::service::jobs(a),
         Command::Cancel(a) => commands::service::cancel(a),
         Command::Demo(a) => commands::demo::run(a),
-        Command::Health(a) => clothfit_worker::cli::health(a, args::DEFAULT_COORDINATOR_URL),
+        Command::Health(a) => clothfit_proto::health::run(a, args::DEFAULT_COORDINATOR_URL)
+            .map_err(anyhow::Error::from),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
@@ -55,5 +56,5 @@ fn init_logging(format: LogFormat, embedded_service: bool) {
     } else {
         "info"
     };
-    clothfit_worker::cli::init_logging(format, default);
+    clothfit_proto::logging::init_logging(format, default);
 }

@@ -9,6 +9,9 @@
 //! - [`apps::AppsConfig`]: how it is searched (steps, tolerances, budget, determinism).
 //! - [`apps::Apps`]: runs the search against an evaluator and returns an [`apps::AppsResult`].
 //!
+//! [`cli`] is the coordinator's command line, run by the `clothfit-coordinator` binary and by
+//! `clothfit coordinator`.
+//!
 //! ```
 //! use clothfit_coordinator::apps::{Apps, AppsConfig, EvalOutcome, InlineEvaluator, Problem, Variable};
 //!
@@ -23,5 +26,6 @@
 //! ```
 
 pub mod apps;
+pub mod cli;
 pub mod fit;
 pub mod service;

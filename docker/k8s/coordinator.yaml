@@ -67,8 +67,8 @@ spec:
         - name: coordinator
           image: clothfit-coordinator:latest
           imagePullPolicy: IfNotPresent
+          # The image's entrypoint is clothfit-coordinator: these are its flags.
           args:
-            - coordinator
             - --listen=0.0.0.0:50051
             - --data=/var/lib/clothfit
             - --heartbeat-ms=1000

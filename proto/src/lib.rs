@@ -2,10 +2,18 @@
 //! generated from `proto/clothfit.proto`, and the conversions between its messages and the
 //! core's types, and the transport security ([`security`]) both services and their clients
 //! share.
+//!
+//! The command-line pieces every service binary shares live here too, as the one crate they
+//! all depend on: the security flags ([`security_args`]), the health probe ([`health`]), the
+//! log set-up ([`logging`]) and the shutdown signal ([`shutdown`]).
 
 mod convert;
+pub mod health;
+pub mod logging;
 mod scene_bundle;
 pub mod security;
+pub mod security_args;
+pub mod shutdown;
 
 #[allow(clippy::all, clippy::pedantic, missing_docs)]
 mod generated {

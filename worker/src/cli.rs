@@ -1,14 +1,15 @@
-//! The worker's command line, shared by `clothfit-worker` and `clothfit worker`, and the
-//! health probe both binaries offer (`clothfit-worker health`, `clothfit health`).
+//! The worker's command line, shared by `clothfit-worker` and `clothfit worker`.
 
 use std::net::SocketAddr;
-use std::time::Duration;
 
 use anyhow::Context;
-use clap::{Args, Subcommand, ValueEnum};
+use clap::{Args, Subcommand};
+use clothfit_proto::health::HealthArgs;
+use clothfit_proto::logging::LogFormat;
+use clothfit_proto::security_args::ServiceSecurityArgs;
+use clothfit_proto::shutdown::shutdown_signal;
 use tracing::info;
 
-use crate::security_args::{ClientSecurityArgs, ServiceSecurityArgs};
 use crate::{serve, WorkerOptions, WorkerService};
 
 /// Where `clothfit-worker health` looks by default: a worker on its default port.
@@ -66,66 +67,6 @@ pub enum WorkerSubcommand {
     Health(HealthArgs),
 }
 
-/// Checks a server's health through `grpc.health.v1`, for container health checks and
-/// orchestrators' probes: exits 0 only when it reports SERVING.
-#[derive(Args, Debug, Clone)]
-pub struct HealthArgs {
-    /// The server's URL, e.g. http://127.0.0.1:50051.
-    pub url: Option<String>,
-    /// The service to ask about (default: the server as a whole), e.g. clothfit.v1.Worker.
-    #[arg(long, default_value = "")]
-    pub service: String,
-    /// Give up after this long, ms (connecting and the call together).
-    #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..))]
-    pub timeout_ms: u64,
-    /// TLS for https:// servers (--tls-ca, and a client certificate for servers that demand
-    /// one); the health service needs no token.
-    #[command(flatten)]
-    pub security: ClientSecurityArgs,
-}
-
-/// Runs the health probe against `args.url`, or `default_url` without one; prints the
-/// outcome and errors unless the server is serving.
-pub fn health(args: &HealthArgs, default_url: &str) -> anyhow::Result<()> {
-    let url = args.url.as_deref().unwrap_or(default_url);
-    let security = args.security.client()?;
-    // One short call: a single-threaded runtime is plenty and starts fastest.
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .context("starting the runtime")?;
-    runtime.block_on(crate::health::check(
-        url,
-        &args.service,
-        Duration::from_millis(args.timeout_ms),
-        &security,
-    ))?;
-    println!("{url}: SERVING");
-    Ok(())
-}
-
-/// How log lines are written.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum LogFormat {
-    /// One human-readable line per event, with its spans' fields.
-    Text,
-    /// One JSON object per line, with the event's spans and their fields (`job`, `worker`).
-    Json,
-}
-
-/// Logs to stderr in `format`, filtered by `RUST_LOG` (default `default_filter`).
-pub fn init_logging(format: LogFormat, default_filter: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter));
-    let builder = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr);
-    let _ = match format {
-        LogFormat::Text => builder.try_init(),
-        LogFormat::Json => builder.json().try_init(),
-    };
-}
-
 /// Runs the worker until SIGTERM or Ctrl-C; work in flight finishes first.
 pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
     let threads = args
@@ -179,29 +120,6 @@ pub fn run(args: WorkerArgs) -> anyhow::Result<()> {
         info!("worker stopped");
         Ok(())
     })
-}
-
-/// Resolves on SIGTERM or Ctrl-C.
-pub async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => {},
-        () = term => {},
-    }
-    info!("shutting down: finishing work in flight");
 }
 
 #[cfg(test)]

@@ -6,15 +6,14 @@
 //!   coordinator is away.
 //! - [`serve`]: both, with health and reflection, until a shutdown signal; in-flight
 //!   evaluations finish before it returns.
-//! - [`security_args`]: the TLS and token flags, shared with the coordinator and the client
-//!   commands.
-//! - [`health::check`]: the client side of the health service, for container probes.
+//! - [`cli`]: the worker's command line, for `clothfit-worker` and `clothfit worker`.
+//!
+//! The security flags, the health probe, logging and the shutdown signal it shares with the
+//! coordinator are in `clothfit_proto`.
 
 pub mod cli;
-pub mod health;
 mod registration;
 mod scene_cache;
-pub mod security_args;
 mod service;
 
 pub use registration::keep_registered;

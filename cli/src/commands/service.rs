@@ -1,5 +1,6 @@
-//! The service commands: `coordinator` runs one; `submit`, `watch`, `result`, `jobs` and
-//! `cancel` talk to one.
+//! The client commands `submit`, `watch`, `result`, `jobs` and `cancel`, which talk to a
+//! coordinator (`clothfit coordinator` runs one: `clothfit_coordinator::cli`), and the
+//! in-process cluster of `fit` and the benchmarks.
 
 use std::path::Path;
 use std::time::Duration;
@@ -7,8 +8,8 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clothfit_cloth::scene::InitialPose;
 use clothfit_coordinator::service::{
-    decode_scene, fit_outcome, is_finished, serve_metrics, state_name, CoordinatorOptions,
-    CoordinatorService, DispatchConfig, Dispatcher, Limits,
+    decode_scene, fit_outcome, is_finished, state_name, CoordinatorOptions, CoordinatorService,
+    Dispatcher,
 };
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::security::{error_chain, AuthChannel};
@@ -17,7 +18,7 @@ use clothfit_worker::{serve, WorkerOptions, WorkerService};
 use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
 
-use crate::args::{ConnectArgs, CoordinatorArgs, JobArgs, ResultArgs, SubmitArgs};
+use crate::args::{ConnectArgs, JobArgs, ResultArgs, SubmitArgs};
 
 /// Largest message the client accepts (a result carries every frame's mesh).
 const MAX_MESSAGE: usize = 1 << 30;
@@ -57,63 +58,6 @@ fn status(e: tonic::Status) -> anyhow::Error {
         None => e.message().to_string(),
     };
     anyhow::anyhow!("{:?}: {detail}", e.code())
-}
-
-pub fn run_coordinator(args: &CoordinatorArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.eval_deadline_s.is_finite() && args.eval_deadline_s > 0.0,
-        "--eval-deadline-s must be a positive number of seconds"
-    );
-    // A scene travels in one message: a bigger scene limit could never be reached.
-    anyhow::ensure!(
-        args.max_scene_mib <= args.max_message_mib as u64,
-        "--max-scene-mib {} is over --max-message-mib {}: raise the message limit too",
-        args.max_scene_mib,
-        args.max_message_mib
-    );
-    let options = CoordinatorOptions {
-        data: Some(args.data.clone()),
-        dispatch: DispatchConfig {
-            heartbeat_interval: Duration::from_millis(args.heartbeat_ms.max(10)),
-            worker_timeout: Duration::from_millis(args.worker_timeout_ms.max(20)),
-            eval_deadline: Duration::from_secs_f64(args.eval_deadline_s),
-            max_message_bytes: args.max_message_mib << 20,
-            worker_security: args.security.client()?,
-        },
-        security: args.security.server()?,
-        limits: Limits {
-            max_scene_bytes: args.max_scene_mib << 20,
-            max_jobs: args.max_jobs as usize,
-            max_queued: args.max_queued as usize,
-        },
-    };
-    runtime()?.block_on(async {
-        let listener = tokio::net::TcpListener::bind(args.listen)
-            .await
-            .with_context(|| format!("--listen {}: cannot bind", args.listen))?;
-        let addr = listener.local_addr()?;
-        let service = CoordinatorService::start(&options).context("starting the coordinator")?;
-        if let Some(metrics_addr) = args.metrics_listen {
-            let metrics = tokio::net::TcpListener::bind(metrics_addr)
-                .await
-                .with_context(|| format!("--metrics-listen {metrics_addr}: cannot bind"))?;
-            // Launchers read the chosen port from this line, as from the one below.
-            println!("metrics on {}", metrics.local_addr()?);
-            let service = service.clone();
-            tokio::spawn(async move {
-                // Stops with the runtime, when the coordinator does.
-                if let Err(e) = serve_metrics(service, metrics, std::future::pending()).await {
-                    warn!("the metrics endpoint stopped: {e}");
-                }
-            });
-        }
-        // Launchers read the chosen port from this line.
-        println!("listening on {addr}");
-        service
-            .serve(listener, clothfit_worker::cli::shutdown_signal())
-            .await
-            .context("serving")
-    })
 }
 
 /// Reads a scene directory into a job request.

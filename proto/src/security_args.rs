@@ -5,8 +5,8 @@ use std::convert::Infallible;
 use std::fmt;
 use std::path::PathBuf;
 
+use crate::security::{flags, ClientSecurity, SecurityError, ServerSecurity, Token};
 use clap::Args;
-use clothfit_proto::security::{flags, ClientSecurity, SecurityError, ServerSecurity, Token};
 
 /// A token as typed, kept out of `Debug` until [`Token::new`] checks it.
 #[derive(Clone)]

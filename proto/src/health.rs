@@ -1,9 +1,13 @@
 //! A health probe for containers and orchestrators: one `grpc.health.v1.Health/Check` call
-//! with a deadline, so `HEALTHCHECK` needs no separate `grpc_health_probe` binary.
+//! with a deadline, so `HEALTHCHECK` needs no separate `grpc_health_probe` binary. The
+//! `health` subcommand of every service binary is [`HealthArgs`] and [`run`].
 
 use std::time::Duration;
 
-use clothfit_proto::security::{ClientSecurity, SecurityError};
+use clap::Args;
+
+use crate::security::{ClientSecurity, SecurityError};
+use crate::security_args::ClientSecurityArgs;
 use tonic_health::pb::health_check_response::ServingStatus;
 use tonic_health::pb::health_client::HealthClient;
 use tonic_health::pb::HealthCheckRequest;
@@ -12,8 +16,11 @@ use tonic_health::pb::HealthCheckRequest;
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum HealthError {
+    /// The URL or the TLS and token flags cannot be used.
     #[error(transparent)]
-    BadUrl(#[from] SecurityError),
+    Security(#[from] SecurityError),
+    #[error("starting the runtime")]
+    Runtime(#[source] std::io::Error),
     #[error("cannot reach {url}")]
     Unreachable {
         url: String,
@@ -33,6 +40,44 @@ pub enum HealthError {
         service: String,
         status: ServingStatus,
     },
+}
+
+/// Checks a server's health through `grpc.health.v1`, for container health checks and
+/// orchestrators' probes: exits 0 only when it reports SERVING.
+#[derive(Args, Debug, Clone)]
+pub struct HealthArgs {
+    /// The server's URL, e.g. http://127.0.0.1:50051.
+    pub url: Option<String>,
+    /// The service to ask about (default: the server as a whole), e.g. clothfit.v1.Worker.
+    #[arg(long, default_value = "")]
+    pub service: String,
+    /// Give up after this long, ms (connecting and the call together).
+    #[arg(long, default_value_t = 3000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub timeout_ms: u64,
+    /// TLS for https:// servers (--tls-ca, and a client certificate for servers that demand
+    /// one); the health service needs no token.
+    #[command(flatten)]
+    pub security: ClientSecurityArgs,
+}
+
+/// Runs the health probe against `args.url`, or `default_url` without one; prints the
+/// outcome and errors unless the server is serving.
+pub fn run(args: &HealthArgs, default_url: &str) -> Result<(), HealthError> {
+    let url = args.url.as_deref().unwrap_or(default_url);
+    let security = args.security.client()?;
+    // One short call: a single-threaded runtime is plenty and starts fastest.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(HealthError::Runtime)?;
+    runtime.block_on(check(
+        url,
+        &args.service,
+        Duration::from_millis(args.timeout_ms),
+        &security,
+    ))?;
+    println!("{url}: SERVING");
+    Ok(())
 }
 
 fn service_name(service: &str) -> String {
@@ -236,6 +281,6 @@ mod tests {
     #[tokio::test]
     async fn a_bad_url_is_named() {
         let bad = check("not a url", "", TIMEOUT, &ClientSecurity::default()).await;
-        assert!(matches!(&bad, Err(HealthError::BadUrl(_))), "{bad:?}");
+        assert!(matches!(&bad, Err(HealthError::Security(_))), "{bad:?}");
     }
 }

@@ -1,0 +1,30 @@
+//! `clothfit-coordinator`: the coordinator service alone. It links none of the `clothfit`
+//! front end's plotting or tracking (OpenCV), so its container image needs nothing beside it.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use clothfit_coordinator::cli::{self, CoordinatorCommand, CoordinatorSubcommand};
+use clothfit_proto::{health, logging};
+
+fn main() -> ExitCode {
+    let command = CoordinatorCommand::parse();
+    let outcome = match (command.command, command.args) {
+        (Some(CoordinatorSubcommand::Health(args)), _) => {
+            health::run(&args, cli::DEFAULT_COORDINATOR_URL).map_err(anyhow::Error::from)
+        }
+        (None, Some(args)) => {
+            logging::init_logging(command.log_format, "info");
+            cli::run(&args)
+        }
+        // Clap requires --data without a subcommand, so this is not reached.
+        (None, None) => Err(anyhow::anyhow!("--data is required")),
+    };
+    match outcome {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
