@@ -483,8 +483,9 @@ mod tests {
         let Command::Coordinator(c) = cli.unwrap().command else {
             panic!("not coordinator")
         };
-        assert_eq!((c.data, c.max_jobs), (PathBuf::from("d"), 2));
+        assert_eq!((c.data, c.max_jobs), (Some(PathBuf::from("d")), 2));
         assert!(parse(&["coordinator", "--data", "d", "--max-jobs", "0"]).is_err());
+        assert!(parse(&["coordinator"]).is_err(), "--data is required");
     }
 
     #[test]

@@ -27,8 +27,9 @@ pub struct CoordinatorArgs {
     #[arg(long, default_value = "127.0.0.1:50051")]
     pub listen: SocketAddr,
     /// Directory of the job store; jobs survive restarts through it.
-    #[arg(long)]
-    pub data: PathBuf,
+    // Required, but an Option so that `clothfit-coordinator health` parses without it.
+    #[arg(long, required = true)]
+    pub data: Option<PathBuf>,
     /// How often workers heartbeat, ms.
     #[arg(long, default_value_t = 1000)]
     pub heartbeat_ms: u64,
@@ -73,7 +74,7 @@ pub struct CoordinatorCommand {
     #[command(subcommand)]
     pub command: Option<CoordinatorSubcommand>,
     #[command(flatten)]
-    pub args: Option<CoordinatorArgs>,
+    pub args: CoordinatorArgs,
     /// Log format on stderr (levels via RUST_LOG, default info).
     #[arg(long, value_enum, default_value_t = LogFormat::Text)]
     pub log_format: LogFormat,
@@ -88,6 +89,7 @@ pub enum CoordinatorSubcommand {
 impl CoordinatorArgs {
     /// The service's settings, checked: what clap cannot check alone fails here.
     pub fn options(&self) -> anyhow::Result<CoordinatorOptions> {
+        let data = self.data.clone().context("--data is required")?;
         anyhow::ensure!(
             self.eval_deadline_s.is_finite() && self.eval_deadline_s > 0.0,
             "--eval-deadline-s must be a positive number of seconds"
@@ -100,7 +102,7 @@ impl CoordinatorArgs {
             self.max_message_mib
         );
         Ok(CoordinatorOptions {
-            data: Some(self.data.clone()),
+            data: Some(data),
             dispatch: DispatchConfig {
                 heartbeat_interval: Duration::from_millis(self.heartbeat_ms.max(10)),
                 worker_timeout: Duration::from_millis(self.worker_timeout_ms.max(20)),
@@ -170,7 +172,7 @@ mod tests {
     fn coordinator(args: &[&str]) -> CoordinatorArgs {
         let command = parse(args).expect("parses");
         assert!(command.command.is_none());
-        command.args.expect("the coordinator's flags")
+        command.args
     }
 
     #[test]
@@ -188,7 +190,7 @@ mod tests {
             "30",
         ]);
         assert_eq!(c.listen, "0.0.0.0:50051".parse().unwrap());
-        assert_eq!(c.data, PathBuf::from("/var/lib/clothfit"));
+        assert_eq!(c.data, Some(PathBuf::from("/var/lib/clothfit")));
         assert_eq!((c.heartbeat_ms, c.worker_timeout_ms), (250, 2000));
         assert_eq!((c.eval_deadline_s, c.max_message_mib), (30.0, 256));
         let d = coordinator(&["--data", "d"]);

@@ -9,16 +9,14 @@ use clothfit_proto::{health, logging};
 
 fn main() -> ExitCode {
     let command = CoordinatorCommand::parse();
-    let outcome = match (command.command, command.args) {
-        (Some(CoordinatorSubcommand::Health(args)), _) => {
+    let outcome = match command.command {
+        Some(CoordinatorSubcommand::Health(args)) => {
             health::run(&args, cli::DEFAULT_COORDINATOR_URL).map_err(anyhow::Error::from)
         }
-        (None, Some(args)) => {
+        None => {
             logging::init_logging(command.log_format, "info");
-            cli::run(&args)
+            cli::run(&command.args)
         }
-        // Clap requires --data without a subcommand, so this is not reached.
-        (None, None) => Err(anyhow::anyhow!("--data is required")),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
