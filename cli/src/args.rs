@@ -569,10 +569,18 @@ pub struct BenchAttractorsArgs {
     pub scene: PathBuf,
     /// Tracking methods whose tracks pull on the cloth (tracked first when the scene's
     /// `tracks/<method>.json` is missing).
-    #[arg(long, default_value = "markers,reference,uvless", value_delimiter = ',')]
+    #[arg(
+        long,
+        default_value = "markers,reference,uvless",
+        value_delimiter = ','
+    )]
     pub methods: Vec<String>,
     /// Attraction laws: linear, reciprocal, inverse-square.
-    #[arg(long, default_value = "linear,reciprocal,inverse-square", value_delimiter = ',')]
+    #[arg(
+        long,
+        default_value = "linear,reciprocal,inverse-square",
+        value_delimiter = ','
+    )]
     pub laws: Vec<String>,
     /// Stiffnesses k of the law (N/m, N·m or N·m²).
     #[arg(long, default_value = "0.01,0.1,1,10,100,1000", value_delimiter = ',')]

@@ -26,6 +26,7 @@ pub fn bundle(dir: &Path) -> Result<(SceneData, SceneBundle)> {
 fn prepare(dir: &Path) -> Result<String> {
     crate::commands::masks::ensure_masks(dir)?;
     let path = dir.join(SCENE_FILE);
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     Ok(inline_calibrations(dir, &path, &text)?)
 }

@@ -10,8 +10,8 @@ mod scene_calibration;
 
 pub use calibration::{read_calibration, write_calibration, Calibration};
 pub use error::TrackingError;
-pub use scene_calibration::inline_calibrations;
 pub use rays::{closest_midpoint, pixel_rays, triangulate, Ray};
+pub use scene_calibration::inline_calibrations;
 mod image_io;
 mod silhouette;
 

@@ -30,7 +30,9 @@ pub fn inline_calibrations(dir: &Path, file: &Path, text: &str) -> Result<String
     };
     let mut changed = false;
     for (index, camera) in cameras.iter_mut().enumerate() {
-        let Value::Table(camera) = camera else { continue };
+        let Value::Table(camera) = camera else {
+            continue;
+        };
         let Some(calib) = camera.remove("calib") else {
             continue;
         };
@@ -72,7 +74,8 @@ pub fn inline_calibrations(dir: &Path, file: &Path, text: &str) -> Result<String
                 );
             }
             (Some(given), Some([w, h])) => {
-                let expected = Value::Array(vec![Value::Integer(w.into()), Value::Integer(h.into())]);
+                let expected =
+                    Value::Array(vec![Value::Integer(w.into()), Value::Integer(h.into())]);
                 if *given != expected {
                     return Err(bad(
                         field("image_size"),

@@ -39,8 +39,16 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
         .iter()
         .map(|m| m.parse().map_err(|e| anyhow::anyhow!("--methods: {e}")))
         .collect::<Result<_>>()?;
-    let laws: Vec<AttractionLaw> = args.laws.iter().map(|l| parse_law(l)).collect::<Result<_>>()?;
-    if let Some(k) = args.stiffness.iter().find(|k| !(k.is_finite() && **k > 0.0)) {
+    let laws: Vec<AttractionLaw> = args
+        .laws
+        .iter()
+        .map(|l| parse_law(l))
+        .collect::<Result<_>>()?;
+    if let Some(k) = args
+        .stiffness
+        .iter()
+        .find(|k| !(k.is_finite() && **k > 0.0))
+    {
         bail!("--stiffness: {k} is not a positive number");
     }
     let mut data = crate::scene_input::load(&args.scene)?;
@@ -147,7 +155,8 @@ fn tracks_of(dir: &Path, data: &SceneData, methods: &[Method]) -> Result<Vec<Tra
                 Some(f) => f,
                 None => footage.insert(Footage::new(dir, data, params.max_features)?),
             };
-            let run = track(footage, method, &params).with_context(|| format!("tracking with {method}"))?;
+            let run = track(footage, method, &params)
+                .with_context(|| format!("tracking with {method}"))?;
             write_tracks(&path, &run.tracks)?;
             Ok(run.tracks)
         })
@@ -162,8 +171,31 @@ fn fit_point(
     law: AttractionLaw,
     stiffness: f64,
 ) -> Result<Point> {
-    let outcome: FitOutcome = fit_local(data, config, |_| {}, Arc::new(AtomicBool::new(false)))
-        .with_context(|| format!("fit with {method:?} {} k = {stiffness}", law_name(law)))?;
+    let start = std::time::Instant::now();
+    let outcome: FitOutcome =
+        match fit_local(data, config, |_| {}, Arc::new(AtomicBool::new(false))) {
+            Ok(outcome) => outcome,
+            // A simulation that diverges is a finding of the sweep, not the end of it.
+            Err(e) if method.is_some() => {
+                return Ok(Point {
+                    method,
+                    law,
+                    stiffness,
+                    residual: f64::NAN,
+                    accuracy: Accuracy {
+                        stretch_pct: f64::NAN,
+                        bend_pct: f64::NAN,
+                        driven_mm: f64::NAN,
+                        vertex_mm: f64::NAN,
+                        iou_mean: f64::NAN,
+                        iou_min: f64::NAN,
+                    },
+                    wall_s: start.elapsed().as_secs_f64(),
+                    failure: Some(e.to_string()),
+                })
+            }
+            Err(e) => return Err(e).context("the fit without attractors"),
+        };
     Ok(Point {
         method,
         law,
@@ -177,7 +209,11 @@ fn fit_point(
 
 fn print_point(p: &Point, baseline: f64) {
     let method = p.method.map_or("none".to_string(), |m| m.to_string());
-    let law = if p.method.is_some() { law_name(p.law) } else { "-" };
+    let law = if p.method.is_some() {
+        law_name(p.law)
+    } else {
+        "-"
+    };
     println!(
         "{:<16} {:<15} {:>9} {:>10.4} {:>8.3} {:>8.1} {:>8.4} {:>8.4} {:>7.1}{}",
         method,
@@ -189,7 +225,10 @@ fn print_point(p: &Point, baseline: f64) {
         p.accuracy.iou_mean,
         p.accuracy.iou_min,
         p.wall_s,
-        p.failure.as_ref().map(|f| format!("  DIVERGED: {f}")).unwrap_or_default()
+        p.failure
+            .as_ref()
+            .map(|f| format!("  DIVERGED: {f}"))
+            .unwrap_or_default()
     );
 }
 
@@ -202,7 +241,11 @@ fn write_csv(path: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
             csv,
             "{},{},{},{:.6},{:.5},{:.3},{:.3},{:.5},{:.5},{:.2},{}",
             p.method.map_or("none".to_string(), |m| m.to_string()),
-            if p.method.is_some() { law_name(p.law) } else { "" },
+            if p.method.is_some() {
+                law_name(p.law)
+            } else {
+                ""
+            },
             p.stiffness,
             p.residual,
             p.residual / baseline.residual,
@@ -221,15 +264,26 @@ fn write_csv(path: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
 /// law against log₁₀ k, and the no-attractor fit as a flat line.
 fn write_plots(out: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
     let xs: Vec<f64> = points.iter().map(|p| p.stiffness.log10()).collect();
-    let (lo, hi) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    let (lo, hi) = xs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
     let lines = |value: &dyn Fn(&Point) -> f64, none: f64| {
         let mut series: Vec<Series> = Vec::new();
         for p in points.iter().filter(|p| p.failure.is_none()) {
-            let name = format!("{} {}", p.method.map_or("none".into(), |m| m.to_string()), law_name(p.law));
+            let name = format!(
+                "{} {}",
+                p.method.map_or("none".into(), |m| m.to_string()),
+                law_name(p.law)
+            );
             let point = (p.stiffness.log10(), value(p));
             match series.iter_mut().find(|s| s.name == name) {
                 Some(s) => s.points.push(point),
-                None => series.push(Series { name, points: vec![point] }),
+                None => series.push(Series {
+                    name,
+                    points: vec![point],
+                }),
             }
         }
         series.push(Series {

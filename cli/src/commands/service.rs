@@ -11,9 +11,9 @@ use clothfit_coordinator::service::{
     decode_scene, fit_outcome, is_finished, state_name, CoordinatorOptions, CoordinatorService,
     Dispatcher,
 };
+use clothfit_proto as pb;
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::security::{error_chain, AuthChannel};
-use clothfit_proto as pb;
 use clothfit_worker::{serve, WorkerOptions, WorkerService};
 use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
