@@ -6,9 +6,11 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use clothfit_cloth::io::{load_scene_from, PreparedSceneDir, SCENE_FILE};
-use clothfit_cloth::scene::SceneData;
+use clothfit_cloth::scene::{Scene, SceneData};
+use clothfit_cloth::tracks::write_tracks;
 use clothfit_proto::{bundle_from_prepared, SceneBundle};
-use clothfit_tracking::inline_calibrations;
+use clothfit_tracking::{inline_calibrations, track, Footage, Method, TrackerParams};
+use tracing::info;
 
 /// The scene in `dir`, loaded and checked.
 pub fn load(dir: &Path) -> Result<SceneData> {
@@ -22,11 +24,46 @@ pub fn bundle(dir: &Path) -> Result<(SceneData, SceneBundle)> {
     Ok(bundle_from_prepared(dir, scene_toml)?)
 }
 
-/// `dir`'s scene.toml with calibration files inline, after extracting any missing masks.
+/// `dir`'s scene.toml with calibration files inline, after extracting any missing masks and
+/// tracking the footage when `[tracking]` names a missing `tracks/<method>.json`.
 fn prepare(dir: &Path) -> Result<String> {
     crate::commands::masks::ensure_masks(dir)?;
     let path = dir.join(SCENE_FILE);
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    Ok(inline_calibrations(dir, &path, &text)?)
+    let text = inline_calibrations(dir, &path, &text)?;
+    ensure_tracks(dir, &path, &text)?;
+    Ok(text)
+}
+
+/// Tracks a scene once: when its `[tracking]` file is missing and is named after a method
+/// (`tracks/markers.json`), runs that tracker and writes the file.
+fn ensure_tracks(dir: &Path, path: &Path, text: &str) -> Result<()> {
+    let Ok(mut scene) = Scene::from_toml_str(text, path) else {
+        // The loader reports what is wrong with the file.
+        return Ok(());
+    };
+    let Some(tracking) = scene.tracking.take() else {
+        return Ok(());
+    };
+    let file = dir.join(&tracking.tracks);
+    let method = tracking
+        .tracks
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .and_then(|s| s.parse::<Method>().ok());
+    let (false, Some(method)) = (file.exists(), method) else {
+        return Ok(());
+    };
+    info!(%method, tracks = %file.display(), "tracking the footage for [tracking]");
+    let data = load_scene_from(&PreparedSceneDir {
+        dir,
+        scene_toml: scene.to_toml_string(),
+    })?;
+    let params = TrackerParams::default();
+    let mut footage = Footage::new(dir, &data, params.max_features)?;
+    let run =
+        track(&mut footage, method, &params).with_context(|| format!("tracking with {method}"))?;
+    write_tracks(&file, &run.tracks)?;
+    Ok(())
 }

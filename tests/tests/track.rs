@@ -81,3 +81,30 @@ fn bad_track_input_is_refused_with_a_reason() {
     clothfit(&["track", &tmp.path().join("absent").to_string_lossy()])
         .failure_mentioning("scene.toml");
 }
+
+#[test]
+fn a_fit_tracks_a_scene_whose_tracks_file_is_missing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), 4);
+    let dir = Path::new(&scene);
+    let toml = dir.join("scene.toml");
+    let mut text = std::fs::read_to_string(&toml).unwrap();
+    text.push_str("\n[tracking]\ntracks = \"tracks/uvless.json\"\nstiffness = 1.0\n");
+    std::fs::write(&toml, text).unwrap();
+    let out = tmp.path().join("fit");
+    clothfit(&[
+        "fit",
+        &scene,
+        "--out",
+        out.to_str().unwrap(),
+        "--frames",
+        "3",
+        "--max-evaluations",
+        "1",
+    ])
+    .success();
+    let tracks = read_tracks(&dir.join("tracks/uvless.json")).unwrap();
+    assert_eq!(tracks.method, "uvless");
+    assert!(!tracks.is_empty());
+    assert!(out.join("result.json").is_file());
+}
