@@ -79,6 +79,14 @@ pub fn clothfit(args: &[&str]) -> Run {
     Run { output }
 }
 
+/// Runs `clothfit simulate SCENE --out OUT` with the scene's true fabric and motion.
+pub fn simulate_truth(scene: &str, out: &Path) -> Run {
+    let out = out.to_str().expect("utf-8 temp path");
+    clothfit(&[
+        "simulate", scene, "--out", out, "--fabric", "truth", "--driven", "truth",
+    ])
+}
+
 /// Writes a small lift-corner scene (10×10 particles, `frames` frames, 320×240 images) into
 /// `dir` and returns its path as a string.
 pub fn small_scene(dir: &Path, frames: u32) -> String {

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use clothfit_cloth::io::SCENE_FILE;
 use clothfit_cloth::scene::Scene;
-use clothfit_tests::{clothfit, read_result, small_scene};
+use clothfit_tests::{clothfit, read_result, simulate_truth, small_scene};
 use clothfit_tracking::{write_calibration, Calibration};
 
 /// Moves camera `index`'s values from scene.toml into `calib/<name>.yml`.
@@ -40,17 +40,7 @@ fn a_calibration_file_gives_the_inline_camera() {
     let scene = small_scene(tmp.path(), 4);
     move_camera_to_calib_file(Path::new(&scene), 1);
     let out = tmp.path().join("sim");
-    clothfit(&[
-        "simulate",
-        &scene,
-        "--out",
-        out.to_str().unwrap(),
-        "--fabric",
-        "truth",
-        "--driven",
-        "truth",
-    ])
-    .success();
+    simulate_truth(&scene, &out).success();
     let result = read_result(&out);
     for frame in result["frames"].as_array().unwrap() {
         for (name, score) in frame["cameras"].as_object().unwrap() {
@@ -82,10 +72,8 @@ fn calibration_mistakes_name_the_file_and_field() {
     let text = std::fs::read_to_string(&path).unwrap();
 
     std::fs::write(dir.join("calib/cam0.yml"), "%YAML:1.0\n---\nrvec: [1, 2]\n").unwrap();
-    clothfit(&[
-        "simulate", &scene, "--out", "x", "--fabric", "truth", "--driven", "truth",
-    ])
-    .failure_mentioning("cam0.yml: camera_matrix: missing");
+    simulate_truth(&scene, &tmp.path().join("x"))
+        .failure_mentioning("cam0.yml: camera_matrix: missing");
 
     let both = text.replacen(
         "calib = ",
@@ -93,8 +81,6 @@ fn calibration_mistakes_name_the_file_and_field() {
         1,
     );
     std::fs::write(&path, both).unwrap();
-    clothfit(&[
-        "simulate", &scene, "--out", "x", "--fabric", "truth", "--driven", "truth",
-    ])
-    .failure_mentioning("camera[0].K: given inline and by calib");
+    simulate_truth(&scene, &tmp.path().join("x"))
+        .failure_mentioning("camera[0].K: given inline and by calib");
 }

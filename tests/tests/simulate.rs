@@ -1,7 +1,7 @@
 //! `clothfit synth` then `clothfit simulate`: the truth reproduces the observed masks exactly,
 //! anything else does not, and bad requests get clear errors.
 
-use clothfit_tests::{clothfit, read_result, small_scene};
+use clothfit_tests::{clothfit, read_result, simulate_truth, small_scene};
 
 fn ious(result: &serde_json::Value) -> Vec<(String, f64)> {
     let mut out = Vec::new();
@@ -18,17 +18,7 @@ fn simulating_the_truth_reproduces_every_mask_exactly() {
     let tmp = tempfile::tempdir().unwrap();
     let scene = small_scene(tmp.path(), 30);
     let out = tmp.path().join("sim");
-    let run = clothfit(&[
-        "simulate",
-        &scene,
-        "--out",
-        out.to_str().unwrap(),
-        "--fabric",
-        "truth",
-        "--driven",
-        "truth",
-    ])
-    .success();
+    let run = simulate_truth(&scene, &out).success();
     let result = read_result(&out);
     assert_eq!(result["frames"].as_array().unwrap().len(), 30);
     let ious = ious(&result);

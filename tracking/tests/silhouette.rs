@@ -2,24 +2,18 @@
 
 use clothfit_cloth::io::write_colour_png;
 use clothfit_cloth::raster::{MaskScore, PixelBox, TexturedParams, TexturedRenderer};
-use clothfit_cloth::scene::InitialPose;
-use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 use clothfit_tracking::{extract_silhouette, read_colour, ColourKey};
 
+mod common;
+
 fn worst_iou(background_noise: u8) -> f64 {
-    let synth = lift_corner(&LiftCornerParams {
-        resolution: 12,
-        frames: 60,
-        ..LiftCornerParams::default()
-    })
-    .unwrap();
-    let InitialPose::Known(pose) = synth.scene.initial else {
-        panic!("the preset knows its pose")
-    };
-    let (data, frames) = synth.render(&pose).unwrap();
+    let common::Clip {
+        data,
+        positions: frames,
+        uvs,
+        triangles,
+    } = common::lift_corner_clip(12, 60);
     let scene = &data.scene;
-    let triangles = scene.grid.triangles();
-    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
     let mut renderer = TexturedRenderer::new(TexturedParams {
         background_noise,
         ..TexturedParams::default()

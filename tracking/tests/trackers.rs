@@ -5,28 +5,23 @@ use std::path::Path;
 
 use clothfit_cloth::io::{image_path, write_colour_png, write_obj};
 use clothfit_cloth::raster::{TexturedParams, TexturedRenderer};
-use clothfit_cloth::scene::{InitialPose, SceneData};
-use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+use clothfit_cloth::scene::SceneData;
 use clothfit_cloth::tracks::{Anchor, Target};
 use clothfit_tracking::{
     frame_quality, track, Footage, FrameQuality, Method, TrackerParams, TruthMeshes,
 };
 
+mod common;
+
 /// A 12 × 12, 30-frame lift-corner scene written with colour frames and true meshes.
 fn footage(dir: &Path) -> SceneData {
-    let synth = lift_corner(&LiftCornerParams {
-        resolution: 12,
-        frames: 30,
-        ..LiftCornerParams::default()
-    })
-    .unwrap();
-    let InitialPose::Known(pose) = synth.scene.initial else {
-        panic!("the preset knows its pose")
-    };
-    let (data, frames) = synth.render(&pose).unwrap();
+    let common::Clip {
+        data,
+        positions: frames,
+        uvs,
+        triangles,
+    } = common::lift_corner_clip(12, 30);
     let scene = &data.scene;
-    let triangles = scene.grid.triangles();
-    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
     let mut renderer = TexturedRenderer::new(TexturedParams::default());
     for camera in &scene.cameras {
         for (f, positions) in frames.iter().enumerate() {

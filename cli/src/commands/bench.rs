@@ -48,14 +48,7 @@ impl Setup {
         if args.estimate_pose {
             data.scene.initial = InitialPose::Estimate;
         }
-        let config = FitConfig {
-            threads: args.threads as usize,
-            outer: AppsConfig {
-                max_evaluations: Some(args.max_evaluations),
-                ..FitConfig::default().outer
-            },
-            ..FitConfig::default()
-        };
+        let config = fit_config(args.threads, args.max_evaluations);
         Ok(Setup {
             synth,
             data,
@@ -71,6 +64,18 @@ impl Setup {
             positions: &self.truth_positions,
             grid: &self.synth.scene.grid,
         }
+    }
+}
+
+/// The default fit on `threads` threads with at most `max_evaluations` fabric candidates.
+pub(crate) fn fit_config(threads: u32, max_evaluations: u64) -> FitConfig {
+    FitConfig {
+        threads: threads as usize,
+        outer: AppsConfig {
+            max_evaluations: Some(max_evaluations),
+            ..FitConfig::default().outer
+        },
+        ..FitConfig::default()
     }
 }
 

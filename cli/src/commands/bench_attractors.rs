@@ -13,11 +13,10 @@ use clothfit_cloth::dynamics::{AttractionLaw, Attractor};
 use clothfit_cloth::io::{read_obj, read_truth_driven, read_truth_fabric};
 use clothfit_cloth::scene::{SceneData, TrackingSettings};
 use clothfit_cloth::tracks::{read_tracks, write_tracks, AttractorSettings, Tracks};
-use clothfit_coordinator::apps::AppsConfig;
 use clothfit_coordinator::fit::{fit_local, FitConfig, FitOutcome};
 use clothfit_tracking::{track, Footage, Method, TrackerParams};
 
-use super::bench::{measure, Accuracy, Truth};
+use super::bench::{fit_config, measure, Accuracy, Truth};
 use crate::args::BenchAttractorsArgs;
 use crate::output::mesh_path;
 use crate::plots::{line_plot, Series};
@@ -66,14 +65,7 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
         positions: &positions,
         grid: &data.scene.grid,
     };
-    let config = FitConfig {
-        threads: args.threads as usize,
-        outer: AppsConfig {
-            max_evaluations: Some(args.max_evaluations),
-            ..FitConfig::default().outer
-        },
-        ..FitConfig::default()
-    };
+    let config = fit_config(args.threads, args.max_evaluations);
     let tracks = tracks_of(&args.scene, &data, &methods)?;
 
     println!(
