@@ -78,6 +78,8 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
         "{:<16} {:<15} {:>9} {:>10} {:>8} {:>8} {:>8} {:>8} {:>7}",
         "method", "law", "k", "residual", "vs none", "vert mm", "IoU avg", "IoU min", "wall s"
     );
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
     data.scene.tracking = None;
     data.tracks = None;
     let baseline = fit_point(&data, &config, &truth, None, AttractionLaw::Linear, 0.0)?;
@@ -98,13 +100,12 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
                 let point = fit_point(&data, &config, &truth, Some(*method), law, stiffness)?;
                 print_point(&point, baseline.residual);
                 points.push(point);
+                // Written after every fit, so that a long sweep stopped early keeps its table.
+                write_csv(&args.out.join("attractors.csv"), &baseline, &points)?;
+                write_plots(&args.out, &baseline, &points)?;
             }
         }
     }
-    std::fs::create_dir_all(&args.out)
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    write_csv(&args.out.join("attractors.csv"), &baseline, &points)?;
-    write_plots(&args.out, &baseline, &points)?;
     let diverged = points.iter().filter(|p| p.failure.is_some()).count();
     println!(
         "{diverged} of {} attracted fits diverged; attractors.csv and plots/ in {}",
