@@ -282,6 +282,10 @@ pub struct SynthArgs {
     /// time and disk, and the fit reads only the masks.
     #[arg(long)]
     pub no_images: bool,
+    /// Also write each camera's colour frames as a lossless video, `<camera>.avi` (FFV1); with
+    /// `--no-images` the video is the scene's only footage.
+    #[arg(long)]
+    pub video: bool,
 }
 
 #[derive(Debug, Args)]

@@ -108,3 +108,59 @@ fn a_fit_tracks_a_scene_whose_tracks_file_is_missing() {
     assert!(!tracks.is_empty());
     assert!(out.join("result.json").is_file());
 }
+
+#[test]
+fn a_scene_recorded_as_video_is_masked_and_tracked() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    let s = scene.to_str().unwrap();
+    clothfit(&[
+        "synth",
+        "--out",
+        s,
+        "--resolution",
+        "10",
+        "--frames",
+        "6",
+        "--size",
+        "320,240",
+        "--no-images",
+        "--video",
+    ])
+    .success();
+    assert!(scene.join("cam0.avi").is_file() && !scene.join("images").exists());
+    let truth = read_mask_png(&mask_path(&scene, "cam0", 5)).unwrap();
+    std::fs::remove_dir_all(scene.join("masks")).unwrap();
+    let out = tmp.path().join("tracks");
+    clothfit(&[
+        "track",
+        s,
+        "--method",
+        "uvless",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .success();
+    let extracted = read_mask_png(&mask_path(&scene, "cam0", 5)).unwrap();
+    let (mut both, mut either) = (0u32, 0u32);
+    for y in 0..truth.height() {
+        for x in 0..truth.width() {
+            both += u32::from(truth.get(x, y) && extracted.get(x, y));
+            either += u32::from(truth.get(x, y) || extracted.get(x, y));
+        }
+    }
+    assert!(
+        f64::from(both) / f64::from(either) >= 0.98,
+        "{both}/{either}"
+    );
+    assert!(!read_tracks(&out.join("uvless.json")).unwrap().is_empty());
+
+    // A video shorter than the scene is named.
+    std::fs::remove_dir_all(scene.join("masks")).unwrap();
+    let toml = scene.join("scene.toml");
+    let text = std::fs::read_to_string(&toml)
+        .unwrap()
+        .replace("frames = 6", "frames = 9");
+    std::fs::write(&toml, text).unwrap();
+    clothfit(&["masks", s]).failure_mentioning("cam0.avi: has 6 frames; the scene needs 9");
+}

@@ -2,24 +2,24 @@
 //! detection masks, and SIFT features, so that several trackers share one detection pass.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use clothfit_cloth::camera::Camera;
-use clothfit_cloth::io::image_path;
 use clothfit_cloth::scene::{CameraUse, SceneData};
 use opencv::core::{Mat, Point, Size};
 use opencv::imgproc;
 
 use crate::error::{CvContext, TrackingError};
 use crate::features::{Detector, Features};
-use crate::image_io::{mask_to_mat, read_grey};
+use crate::image_io::mask_to_mat;
 use crate::rays::{pixel_rays, Ray};
+use crate::recording::Recording;
 
 /// One fit camera's recording.
 pub struct CameraFootage {
     pub name: String,
     pub camera: Camera,
-    frames: Vec<PathBuf>,
+    recording: Recording,
     /// Where to look for features: the observed silhouette, eroded so that keypoints whose
     /// patch straddles the background (which does not move with the cloth) are left out.
     masks: Vec<Mat>,
@@ -71,9 +71,7 @@ impl Footage {
             cameras.push(CameraFootage {
                 name: sc.name.clone(),
                 camera: sc.camera.clone(),
-                frames: (0..scene.frames)
-                    .map(|f| image_path(dir, &sc.name, f))
-                    .collect(),
+                recording: Recording::open(dir, &sc.name, scene.frames)?,
                 masks,
             });
         }
@@ -89,7 +87,7 @@ impl Footage {
     /// Frame `frame` of camera `camera` in grey.
     pub fn grey(&mut self, camera: usize, frame: u32) -> Result<&Mat, TrackingError> {
         if !self.grey.contains_key(&(camera, frame)) {
-            let image = read_grey(&self.cameras[camera].frames[frame as usize])?;
+            let image = self.cameras[camera].recording.grey(frame)?;
             self.grey.insert((camera, frame), image);
         }
         Ok(&self.grey[&(camera, frame)])

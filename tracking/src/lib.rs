@@ -6,11 +6,15 @@
 mod calibration;
 mod error;
 mod rays;
+mod recording;
 mod scene_calibration;
 
 pub use calibration::{read_calibration, write_calibration, Calibration};
 pub use error::TrackingError;
 pub use rays::{closest_midpoint, pixel_rays, triangulate, Ray};
+pub use recording::{
+    bgr_from_rgb, read_video, video_path, write_video, Recording, VIDEO_EXTENSIONS,
+};
 pub use scene_calibration::inline_calibrations;
 mod image_io;
 mod silhouette;

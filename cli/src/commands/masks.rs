@@ -3,9 +3,9 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use clothfit_cloth::io::{image_path, mask_path, write_mask_png, SCENE_FILE};
+use clothfit_cloth::io::{mask_path, write_mask_png, SCENE_FILE};
 use clothfit_cloth::scene::Scene;
-use clothfit_tracking::{extract_silhouette, read_colour, ColourKey};
+use clothfit_tracking::{extract_silhouette, ColourKey, Recording};
 use tracing::info;
 
 use crate::args::MasksArgs;
@@ -28,11 +28,24 @@ pub fn run(args: &MasksArgs) -> Result<()> {
 /// Extracts masks with the default colour key when a scene has colour frames but no masks/,
 /// so that every command reading masks can start from footage alone.
 pub fn ensure_masks(dir: &Path) -> Result<()> {
-    if !dir.join("masks").exists() && dir.join("images").is_dir() {
-        info!(scene = %dir.display(), "no masks/: extracting silhouettes from images/");
+    if !dir.join("masks").exists() && has_footage(dir) {
+        info!(scene = %dir.display(), "no masks/: extracting silhouettes from the colour frames");
         extract(dir, &ColourKey::default(), false)?;
     }
     Ok(())
+}
+
+/// Whether `dir` holds colour frames: an `images/` folder or a camera video beside scene.toml.
+fn has_footage(dir: &Path) -> bool {
+    dir.join("images").is_dir()
+        || std::fs::read_dir(dir).is_ok_and(|entries| {
+            entries.flatten().any(|e| {
+                e.path()
+                    .extension()
+                    .and_then(|x| x.to_str())
+                    .is_some_and(|x| clothfit_tracking::VIDEO_EXTENSIONS.contains(&x))
+            })
+        })
 }
 
 /// Writes `masks/<camera>/<frame>.png` for every camera and frame; returns how many.
@@ -45,19 +58,18 @@ fn extract(dir: &Path, key: &ColourKey, force: bool) -> Result<usize> {
     let mut written = 0;
     for camera in &scene.cameras {
         let (w, h) = (camera.camera.width(), camera.camera.height());
+        let mut recording = Recording::open(dir, &camera.name, scene.frames)?;
         for frame in 0..scene.frames {
             let out = mask_path(dir, &camera.name, frame);
             if out.exists() && !force {
                 continue;
             }
-            let source = image_path(dir, &camera.name, frame);
-            let image = read_colour(&source)?;
-            let mask =
-                extract_silhouette(&image, key).with_context(|| format!("{}", source.display()))?;
+            let source = format!("camera {} frame {frame}", camera.name);
+            let image = recording.colour(frame)?;
+            let mask = extract_silhouette(&image, key).with_context(|| source.clone())?;
             anyhow::ensure!(
                 (mask.width(), mask.height()) == (w, h),
-                "{}: {}×{} pixels, but camera {} has image_size [{w}, {h}]",
-                source.display(),
+                "{source}: {}×{} pixels, but camera {} has image_size [{w}, {h}]",
                 mask.width(),
                 mask.height(),
                 camera.name

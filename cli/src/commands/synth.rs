@@ -12,6 +12,7 @@ use clothfit_cloth::pipeline::{render_masks, simulate_frames};
 use clothfit_cloth::raster::{DotTextureParams, TexturedParams, TexturedRenderer};
 use clothfit_cloth::scene::{InitialPose, Scene};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+use clothfit_tracking::{bgr_from_rgb, write_video};
 use tracing::info;
 
 use crate::args::{Preset, SynthArgs};
@@ -45,8 +46,8 @@ pub fn run(args: &SynthArgs) -> Result<()> {
             write_mask_png(&mask_path(dir, &camera.name, frame as u32), mask)?;
         }
     }
-    if !args.no_images {
-        write_images(dir, &scene, &frames, args.seed)?;
+    if !args.no_images || args.video {
+        write_footage(dir, &scene, &frames, args.seed, !args.no_images, args.video)?;
     }
     let truth = dir.join("truth");
     write_truth_fabric(&truth.join("fabric.toml"), &synth.fabric)?;
@@ -73,9 +74,17 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     Ok(())
 }
 
-/// Writes every camera's colour frames: the cloth printed with a pattern seeded by `seed`.
-/// Frames are rendered and written one at a time, so memory does not grow with the clip.
-fn write_images(dir: &Path, scene: &Scene, frames: &[Vec<Vec3>], seed: u64) -> Result<()> {
+/// Writes every camera's colour frames (as images, a video, or both): the cloth printed with a
+/// pattern seeded by `seed`. Image frames are written one at a time, so memory does not grow
+/// with the clip unless a video collects them.
+fn write_footage(
+    dir: &Path,
+    scene: &Scene,
+    frames: &[Vec<Vec3>],
+    seed: u64,
+    images: bool,
+    video: bool,
+) -> Result<()> {
     let triangles = scene.grid.triangles();
     let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
     let mut renderer = TexturedRenderer::new(TexturedParams {
@@ -86,9 +95,18 @@ fn write_images(dir: &Path, scene: &Scene, frames: &[Vec<Vec3>], seed: u64) -> R
         ..TexturedParams::default()
     });
     for camera in &scene.cameras {
+        let mut clip = Vec::new();
         for (frame, positions) in frames.iter().enumerate() {
             let image = renderer.render(&camera.camera, positions, &uvs, &triangles);
-            write_colour_png(&image_path(dir, &camera.name, frame as u32), image)?;
+            if images {
+                write_colour_png(&image_path(dir, &camera.name, frame as u32), image)?;
+            }
+            if video {
+                clip.push(bgr_from_rgb(image.width(), image.height(), image.as_raw())?);
+            }
+        }
+        if video {
+            write_video(&dir.join(format!("{}.avi", camera.name)), &clip, scene.fps)?;
         }
     }
     Ok(())
@@ -105,6 +123,7 @@ pub fn write_fit_scene(dir: &Path, resolution: usize, frames: u32) -> Result<()>
         seed: 1,
         size: (640, 480),
         no_images: true,
+        video: false,
     })
 }
 
