@@ -44,3 +44,11 @@ impl<T> CvContext<T> for opencv::Result<T> {
         })
     }
 }
+
+/// `path` as the string OpenCV takes, or an error naming it.
+pub(crate) fn cv_path(path: &std::path::Path) -> Result<&str, TrackingError> {
+    path.to_str().ok_or_else(|| TrackingError::Image {
+        path: path.to_owned(),
+        reason: "path is not UTF-8".into(),
+    })
+}

@@ -7,7 +7,7 @@ use opencv::core::{Mat, CV_8UC1};
 use opencv::imgcodecs;
 use opencv::prelude::*;
 
-use crate::error::{CvContext, TrackingError};
+use crate::error::{cv_path, CvContext, TrackingError};
 
 /// A colour frame (8-bit BGR, as OpenCV loads it).
 pub fn read_colour(path: &Path) -> Result<Mat, TrackingError> {
@@ -24,9 +24,7 @@ fn read(path: &Path, flags: i32) -> Result<Mat, TrackingError> {
         path: path.to_owned(),
         reason,
     };
-    let name = path
-        .to_str()
-        .ok_or_else(|| image("path is not UTF-8".into()))?;
+    let name = cv_path(path)?;
     if !path.is_file() {
         return Err(image("no such file".into()));
     }

@@ -9,7 +9,7 @@ use opencv::imgproc;
 use opencv::prelude::*;
 use opencv::videoio::{self, VideoCapture, VideoWriter};
 
-use crate::error::{CvContext, TrackingError};
+use crate::error::{cv_path, CvContext, TrackingError};
 use crate::image_io::{read_colour, read_grey};
 
 /// Video containers looked for, in this order, when a camera has no image sequence.
@@ -95,9 +95,7 @@ pub fn read_video(path: &Path, frames: u32) -> Result<Vec<Mat>, TrackingError> {
         path: path.to_owned(),
         reason,
     };
-    let name = path
-        .to_str()
-        .ok_or_else(|| bad("path is not UTF-8".into()))?;
+    let name = cv_path(path)?;
     let mut capture = VideoCapture::from_file(name, videoio::CAP_ANY)
         .context(|| format!("{}: opening the video", path.display()))?;
     if !capture.is_opened().unwrap_or(false) {
@@ -123,9 +121,7 @@ pub fn write_video(path: &Path, frames: &[Mat], fps: f64) -> Result<(), Tracking
         path: path.to_owned(),
         reason,
     };
-    let name = path
-        .to_str()
-        .ok_or_else(|| bad("path is not UTF-8".into()))?;
+    let name = cv_path(path)?;
     let Some(first) = frames.first() else {
         return Err(bad("no frames to write".into()));
     };
