@@ -30,21 +30,6 @@ fn worst_iou(background_noise: u8) -> f64 {
             let truth = data.mask(c, frame as u32);
             let all = PixelBox::full(truth.width(), truth.height());
             let iou = MaskScore::within(&extracted, truth, &all).unwrap().iou();
-            if std::env::var_os("SILHOUETTE_DUMP").is_some() {
-                let out = std::path::Path::new("/tmp/sil");
-                std::fs::create_dir_all(out).unwrap();
-                std::fs::copy(&path, out.join(format!("{}-{frame}.png", camera.name))).unwrap();
-                clothfit_cloth::io::write_mask_png(
-                    &out.join(format!("{}-{frame}-x.png", camera.name)),
-                    &extracted,
-                )
-                .unwrap();
-                clothfit_cloth::io::write_mask_png(
-                    &out.join(format!("{}-{frame}-t.png", camera.name)),
-                    truth,
-                )
-                .unwrap();
-            }
             assert!(iou >= 0.98, "{} frame {frame}: IoU {iou:.4}", camera.name);
             worst = worst.min(iou);
         }
