@@ -473,10 +473,12 @@ fn markers(
     // Across cameras, one point of the print lies at one place on the ground: of the other
     // camera's features near enough there, the most alike is the same point. Position does
     // the disambiguation that the repeating print denies the descriptors.
+    let reference: Vec<Mat> = (0..cameras)
+        .map(|c| reference_descriptors(footage, c, &tracked[c]))
+        .collect::<Result<_, _>>()?;
     for a in 0..cameras {
         for b in a + 1..cameras {
-            let da = reference_descriptors(footage, a, &tracked[a])?;
-            let db = reference_descriptors(footage, b, &tracked[b])?;
+            let (da, db) = (&reference[a], &reference[b]);
             for i in 0..tracked[a].rest.len() {
                 let p = rests(&tracked[a], i);
                 let near = (0..tracked[b].rest.len())
@@ -516,17 +518,17 @@ fn markers(
         .filter(|g| g.iter().any(|m| m.0 != g[0].0))
         .collect();
     groups.sort();
-    let mut last: Vec<(Vec3, u32)> = groups
+    // Where each group's point lay at frame 0: its anchor, and where its marker starts.
+    let group_rests: Vec<Vec3> = groups
         .iter()
         .map(|g| {
-            let mean = g
-                .iter()
+            g.iter()
                 .map(|&(c, id)| rests(&tracked[c], id))
                 .sum::<Vec3>()
-                / g.len() as Real;
-            (mean, 0)
+                / g.len() as Real
         })
         .collect();
+    let mut last: Vec<(Vec3, u32)> = group_rests.iter().map(|&r| (r, 0)).collect();
     for f in 1..footage.frames {
         // Each camera's rays this frame, by feature.
         let mut rays: Vec<HashMap<usize, Ray>> = Vec::with_capacity(cameras);
@@ -556,11 +558,7 @@ fn markers(
                 continue;
             }
             last[g] = (marker, f);
-            let rest = group
-                .iter()
-                .map(|&(c, id)| rests(&tracked[c], id))
-                .sum::<Vec3>()
-                / group.len() as Real;
+            let rest = group_rests[g];
             let observation = Observation {
                 feature: Some(g as u32),
                 anchor: Anchor::Rest {

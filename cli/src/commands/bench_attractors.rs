@@ -200,17 +200,23 @@ fn fit_point(
     })
 }
 
+impl Point {
+    /// The tracking method, or `none` for the fit without attractors.
+    fn method_name(&self) -> String {
+        self.method.map_or("none".to_string(), |m| m.to_string())
+    }
+
+    /// The law's name; `None` for the fit without attractors, which has none.
+    fn law_name(&self) -> Option<&'static str> {
+        self.method.map(|_| law_name(self.law))
+    }
+}
+
 fn print_point(p: &Point, baseline: f64) {
-    let method = p.method.map_or("none".to_string(), |m| m.to_string());
-    let law = if p.method.is_some() {
-        law_name(p.law)
-    } else {
-        "-"
-    };
     println!(
         "{:<16} {:<15} {:>9} {:>10.4} {:>8.3} {:>8.1} {:>8.4} {:>8.4} {:>7.1}{}",
-        method,
-        law,
+        p.method_name(),
+        p.law_name().unwrap_or("-"),
         p.stiffness,
         p.residual,
         p.residual / baseline,
@@ -233,12 +239,8 @@ fn write_csv(path: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
         let _ = writeln!(
             csv,
             "{},{},{},{:.6},{:.5},{:.3},{:.3},{:.5},{:.5},{:.2},{}",
-            p.method.map_or("none".to_string(), |m| m.to_string()),
-            if p.method.is_some() {
-                law_name(p.law)
-            } else {
-                ""
-            },
+            p.method_name(),
+            p.law_name().unwrap_or(""),
             p.stiffness,
             p.residual,
             p.residual / baseline.residual,
@@ -265,11 +267,7 @@ fn write_plots(out: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
     let lines = |value: &dyn Fn(&Point) -> f64, none: f64| {
         let mut series: Vec<Series> = Vec::new();
         for p in points.iter().filter(|p| p.failure.is_none()) {
-            let name = format!(
-                "{} {}",
-                p.method.map_or("none".into(), |m| m.to_string()),
-                law_name(p.law)
-            );
+            let name = format!("{} {}", p.method_name(), law_name(p.law));
             let point = (p.stiffness.log10(), value(p));
             match series.iter_mut().find(|s| s.name == name) {
                 Some(s) => s.points.push(point),
