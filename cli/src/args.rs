@@ -6,6 +6,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use clothfit_coordinator::cli::CoordinatorArgs;
 use clothfit_proto::health::HealthArgs;
 use clothfit_proto::security_args::ClientSecurityArgs;
+use clothfit_tracking::TrackerParams;
 
 /// Fit a mass-spring cloth simulation to multi-camera silhouettes.
 #[derive(Debug, Parser)]
@@ -542,10 +543,10 @@ pub struct TrackArgs {
     #[arg(long)]
     pub frames: Option<u32>,
     /// Lowe's ratio for descriptor matches.
-    #[arg(long, default_value_t = 0.75)]
+    #[arg(long, default_value_t = TrackerParams::default().ratio)]
     pub ratio: f32,
     /// Largest image motion of a feature per frame, px.
-    #[arg(long, default_value_t = 25.0)]
+    #[arg(long, default_value_t = TrackerParams::default().max_motion_px)]
     pub max_motion_px: f32,
 }
 
@@ -589,6 +590,9 @@ pub struct BenchAttractorsArgs {
     /// Stiffnesses k of the law (N/m, N·m or N·m²).
     #[arg(long, default_value = "0.01,0.1,1,10,100,1000", value_delimiter = ',')]
     pub stiffness: Vec<f64>,
+    /// Largest pull of one attractor, N (`inf`: none).
+    #[arg(long, default_value_t = clothfit_cloth::tracks::AttractorSettings::DEFAULT_MAX_FORCE)]
+    pub max_force: f64,
     /// Fit only the first N frames.
     #[arg(long, default_value_t = 30)]
     pub frames: u32,

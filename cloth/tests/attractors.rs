@@ -1,7 +1,8 @@
 //! Attractors: a linear pull that lands the surface on its marker and does so more closely as
 //! the stiffness grows, ray pulls that act across the ray only, forces that add up to what the
-//! attractors exert, stability over many decades of stiffness, and a no-attractor path that is
-//! bit for bit what it was before attractors existed.
+//! attractors exert, stability over many decades of stiffness, a force cap that keeps a wrong
+//! targets from tearing the cloth, and a no-attractor path that is bit for bit what it was
+//! before attractors existed.
 
 use clothfit_cloth::dynamics::{
     AttractionLaw, Attractor, AttractorError, AttractorTarget, ClothState, SimError, SimParams,
@@ -9,6 +10,7 @@ use clothfit_cloth::dynamics::{
 };
 use clothfit_cloth::math::{Real, Vec3};
 use clothfit_cloth::model::{ClothGrid, Fabric};
+use clothfit_cloth::tracks::AttractorSettings;
 
 mod state_hash;
 use state_hash::fingerprint;
@@ -398,6 +400,90 @@ fn sweep_stiffness(law: AttractionLaw, exponents: std::ops::RangeInclusive<i32>,
 #[test]
 fn linear_attractors_are_stable_over_eight_decades_of_stiffness() {
     sweep_stiffness(AttractionLaw::Linear, -2..=6, 1e-5);
+}
+
+/// Largest strain `|l / L − 1|` over the grid's row and column neighbours.
+fn max_strain(grid: &ClothGrid, x: &[Vec3]) -> Real {
+    let (du, dv) = grid.spacing();
+    let n = 20;
+    let mut worst: Real = 0.0;
+    for i in 0..n {
+        for j in 0..n {
+            let p = x[grid.index(i, j)];
+            if i + 1 < n {
+                worst = worst.max(((x[grid.index(i + 1, j)] - p).norm() / du - 1.0).abs());
+            }
+            if j + 1 < n {
+                worst = worst.max(((x[grid.index(i, j + 1)] - p).norm() / dv - 1.0).abs());
+            }
+        }
+    }
+    worst
+}
+
+/// Forty strong attractors on a cloth lying flat, each toward its own wrong target up to
+/// 30 cm off in a random direction (mismatched tracks), for one second: the largest strain
+/// over the run, or why it stopped.
+fn wrong_targets_strain(law: AttractionLaw, k: Real, max_force: Real) -> Result<Real, String> {
+    let n = 20;
+    let grid = ClothGrid::new(n, n, 1.0, 1.0);
+    let mut s = Simulator::new(
+        &grid,
+        &Fabric::default(),
+        &SimParams::default(),
+        GRAVITY,
+        &[],
+    );
+    // A fixed linear congruential sequence in [0, 1): the same "random" targets every run.
+    let mut seed: u64 = 0x2545_f491_4f6c_dd1d;
+    let mut next = move || {
+        seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (seed >> 11) as Real / (1u64 << 53) as Real
+    };
+    let x0 = s.state().positions.clone();
+    let attractors: Vec<Attractor> = (0..40)
+        .map(|_| {
+            let (i, j) = ((next() * 18.0) as usize, (next() * 18.0) as usize);
+            let probe = cell_attractor(&grid, i, j, AttractorTarget::Point(Vec3::zeros()), law, k);
+            let off = Vec3::new(next() - 0.5, next() * 0.5, next() - 0.5) * 0.6;
+            let target = AttractorTarget::Point(probe.surface_point(&x0) + off);
+            Attractor { target, ..probe }.with_max_force(max_force)
+        })
+        .collect();
+    let mut worst: Real = 0.0;
+    for frame in 1..=25 {
+        s.set_attractors(&attractors)
+            .map_err(|e| format!("rejected: {e}"))?;
+        s.advance_frame(DT, &[])
+            .map_err(|e| format!("frame {frame}: {e}"))?;
+        worst = worst.max(max_strain(&grid, &s.state().positions));
+    }
+    Ok(worst)
+}
+
+/// Uncapped, strong pulls toward mismatched targets tear the cloth (its strain passes the
+/// simulator's limit, 4) in the first substeps; capped at the default 1 N each, the same
+/// pulls crumple it (about 50 % strain) and stay stable, and so do caps up to 100 N.
+#[test]
+fn a_force_cap_keeps_wrong_targets_from_tearing_the_cloth() {
+    for (law, k) in [
+        (AttractionLaw::Linear, 1e4),
+        (AttractionLaw::Reciprocal, 1e2),
+        (AttractionLaw::InverseSquare, 1e1),
+    ] {
+        let uncapped = wrong_targets_strain(law, k, Real::INFINITY);
+        assert!(
+            matches!(&uncapped, Err(why) if why.contains("strained")),
+            "{law:?}: uncapped {uncapped:?}"
+        );
+        for cap in [AttractorSettings::DEFAULT_MAX_FORCE, 100.0] {
+            let strain = wrong_targets_strain(law, k, cap)
+                .unwrap_or_else(|why| panic!("{law:?}, cap {cap} N: {why}"));
+            assert!(strain < 2.0, "{law:?}, cap {cap} N: strain {strain}");
+        }
+    }
 }
 
 /// The reciprocal laws' secant stiffness at the target is `k/ε²` and `k/ε³`; these ranges take

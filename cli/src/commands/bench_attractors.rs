@@ -50,6 +50,9 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
     {
         bail!("--stiffness: {k} is not a positive number");
     }
+    if args.max_force.is_nan() || args.max_force <= 0.0 {
+        bail!("--max-force: {} is not > 0", args.max_force);
+    }
     let mut data = crate::scene_input::load(&args.scene)?;
     data.scene.frames = data.scene.frames.min(args.frames);
     let frames = data.scene.frames;
@@ -69,9 +72,10 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
     let tracks = tracks_of(&args.scene, &data, &methods)?;
 
     println!(
-        "{} frames, {} fabric candidate(s) per fit, {} fits",
+        "{} frames, {} fabric candidate(s) per fit, attractors capped at {} N, {} fits",
         frames,
         args.max_evaluations,
+        args.max_force,
         1 + methods.len() * laws.len() * args.stiffness.len()
     );
     println!(
@@ -94,6 +98,7 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
                         law,
                         stiffness,
                         softening: Attractor::DEFAULT_SOFTENING,
+                        max_force: args.max_force,
                     },
                 });
                 data.tracks = Some(method_tracks.clone());
@@ -101,7 +106,12 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
                 print_point(&point, baseline.residual);
                 points.push(point);
                 // Written after every fit, so that a long sweep stopped early keeps its table.
-                write_csv(&args.out.join("attractors.csv"), &baseline, &points)?;
+                write_csv(
+                    &args.out.join("attractors.csv"),
+                    &baseline,
+                    &points,
+                    args.max_force,
+                )?;
                 write_plots(&args.out, &baseline, &points)?;
             }
         }
@@ -231,14 +241,16 @@ fn print_point(p: &Point, baseline: f64) {
     );
 }
 
-fn write_csv(path: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
+/// The sweep's table; `max_force` is the attractors' cap, N (empty for the unattracted fit).
+fn write_csv(path: &Path, baseline: &Point, points: &[Point], max_force: f64) -> Result<()> {
     let mut csv = String::from(
-        "method,law,stiffness,residual,residual_vs_none,vertex_mm,driven_mm,validation_iou_mean,validation_iou_min,wall_s,diverged\n",
+        "method,law,stiffness,residual,residual_vs_none,vertex_mm,driven_mm,validation_iou_mean,validation_iou_min,wall_s,diverged,max_force\n",
     );
     for p in std::iter::once(baseline).chain(points) {
+        let cap = p.method.map(|_| max_force.to_string()).unwrap_or_default();
         let _ = writeln!(
             csv,
-            "{},{},{},{:.6},{:.5},{:.3},{:.3},{:.5},{:.5},{:.2},{}",
+            "{},{},{},{:.6},{:.5},{:.3},{:.3},{:.5},{:.5},{:.2},{},{}",
             p.method_name(),
             p.law_name().unwrap_or(""),
             p.stiffness,
@@ -249,7 +261,8 @@ fn write_csv(path: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
             p.accuracy.iou_mean,
             p.accuracy.iou_min,
             p.wall_s,
-            p.failure.is_some()
+            p.failure.is_some(),
+            cap
         );
     }
     std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))

@@ -98,13 +98,18 @@ pub struct Attractor {
     /// [`Attractor::DEFAULT_SOFTENING`]. Lowering it lets the force peak higher and closer to
     /// the target, which makes the step stiffer.
     pub softening: Real,
+    /// Largest pull, N, > 0: the law's force is clipped to it. Default `INFINITY` (none);
+    /// a scene's tracks get [`AttractorSettings::DEFAULT_MAX_FORCE`](crate::tracks::AttractorSettings::DEFAULT_MAX_FORCE).
+    /// With a cap, a mismatched track pulls a patch of cloth astray but cannot tear it,
+    /// however large the stiffness.
+    pub max_force: Real,
 }
 
 impl Attractor {
     /// Softening distance unless set otherwise: about a marker's uncertainty.
     pub const DEFAULT_SOFTENING: Real = 0.01;
 
-    /// An attractor with the default softening.
+    /// An attractor with the default softening and no force cap.
     pub fn new(
         triangle: [u32; 3],
         weights: [Real; 3],
@@ -119,6 +124,7 @@ impl Attractor {
             law,
             stiffness,
             softening: Attractor::DEFAULT_SOFTENING,
+            max_force: Real::INFINITY,
         }
     }
 
@@ -126,6 +132,12 @@ impl Attractor {
     #[must_use]
     pub fn with_softening(self, softening: Real) -> Attractor {
         Attractor { softening, ..self }
+    }
+
+    /// The attractor with force cap `max_force`, N.
+    #[must_use]
+    pub fn with_max_force(self, max_force: Real) -> Attractor {
+        Attractor { max_force, ..self }
     }
 
     /// Checks the attractor against a cloth of `particles` particles.
@@ -157,6 +169,11 @@ impl Attractor {
                 softening: self.softening,
             });
         }
+        if self.max_force.is_nan() || self.max_force <= 0.0 {
+            return Err(AttractorError::BadMaxForce {
+                max_force: self.max_force,
+            });
+        }
         self.target.check()
     }
 
@@ -185,20 +202,96 @@ impl Attractor {
         self.weights.map(|w| f * w)
     }
 
-    /// Potential energy at positions `x`, J, zero at the target.
+    /// Potential energy at positions `x`, J, zero at the target: the work of the clipped
+    /// force from the target out to the surface point.
     pub fn energy(&self, x: &[Vec3]) -> Real {
-        let (r, _) = self.target.offset(self.surface_point(x));
-        let (k, d2, e2) = (self.stiffness, r.norm_squared(), self.softening.powi(2));
-        match self.law {
-            AttractionLaw::Linear => 0.5 * k * d2,
-            AttractionLaw::Reciprocal => 0.5 * k * (1.0 + d2 / e2).ln(),
-            AttractionLaw::InverseSquare => k * (1.0 / self.softening - 1.0 / (d2 + e2).sqrt()),
+        let d = self.distance(x);
+        let Some((near, far)) = self.clipped_range() else {
+            return self.law_energy(d);
+        };
+        let inside = self.law_energy(d.min(near)) + self.max_force * (d.clamp(near, far) - near);
+        if d > far {
+            inside + self.law_energy(d) - self.law_energy(far)
+        } else {
+            inside
         }
     }
 
-    /// `|F| / d` at squared distance `d2`: every law is `F = κ(d) r`.
+    /// The unclipped law's energy at distance `d`, J.
+    fn law_energy(&self, d: Real) -> Real {
+        let (k, d2, e) = (self.stiffness, d * d, self.softening);
+        // Both reciprocal forms are written so that they keep their precision near d = 0.
+        match self.law {
+            AttractionLaw::Linear => 0.5 * k * d2,
+            AttractionLaw::Reciprocal => 0.5 * k * (d2 / (e * e)).ln_1p(),
+            AttractionLaw::InverseSquare => {
+                // k (1/ε − 1/s) with s = √(d² + ε²), and s − ε = d² / (s + ε).
+                let s = (d2 + e * e).sqrt();
+                k * d2 / (e * s * (s + e))
+            }
+        }
+    }
+
+    /// The unclipped law's `|F|` at distance `d`, N.
+    fn law_force(&self, d: Real) -> Real {
+        d * self.law_secant_stiffness(d * d)
+    }
+
+    /// The distances between which the law's pull exceeds `max_force` and is clipped, if any.
+    fn clipped_range(&self) -> Option<(Real, Real)> {
+        let (k, e, f) = (self.stiffness, self.softening, self.max_force);
+        if !f.is_finite() || k == 0.0 {
+            return None;
+        }
+        match self.law {
+            AttractionLaw::Linear => Some((f / k, Real::INFINITY)),
+            AttractionLaw::Reciprocal => {
+                // k d / (d² + ε²) = f  ⇔  f d² − k d + f ε² = 0.
+                let disc = k * k - 4.0 * f * f * e * e;
+                (disc > 0.0).then(|| {
+                    let root = disc.sqrt();
+                    ((k - root) / (2.0 * f), (k + root) / (2.0 * f))
+                })
+            }
+            AttractionLaw::InverseSquare => {
+                // The pull rises to its peak at ε/√2 and then falls below k/d², so one
+                // crossing lies on each side; bisection finds both.
+                let peak = e / Real::sqrt(2.0);
+                (self.law_force(peak) > f).then(|| {
+                    let near = self.crossing(0.0, peak);
+                    let far = self.crossing(peak, (k / f).sqrt().max(peak));
+                    (near, far)
+                })
+            }
+        }
+    }
+
+    /// Where the law's pull crosses `max_force` between `lo` and `hi`, with the pull above it
+    /// at exactly one end.
+    fn crossing(&self, mut lo: Real, mut hi: Real) -> Real {
+        let above_at_lo = self.law_force(lo) > self.max_force;
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if (self.law_force(mid) > self.max_force) == above_at_lo {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    }
+
+    /// `|F| / d` at squared distance `d2`: every law is `F = κ(d) r`, clipped to `max_force`.
     #[inline]
     fn secant_stiffness(&self, d2: Real) -> Real {
+        let kappa = self.law_secant_stiffness(d2);
+        // At d = 0 the cap's κ is infinite and the law's is kept.
+        kappa.min(self.max_force / d2.sqrt())
+    }
+
+    /// The unclipped law's `|F| / d` at squared distance `d2`.
+    #[inline]
+    fn law_secant_stiffness(&self, d2: Real) -> Real {
         let k = self.stiffness;
         match self.law {
             AttractionLaw::Linear => k,
@@ -214,10 +307,11 @@ impl Attractor {
     /// `[xx, xy, xz, yy, yz, zz]`.
     ///
     /// The block is `κ(d) P`, with `P` the projector onto the directions the target pulls in
-    /// (`I` for a point, `I − d dᵀ` for a ray). For the linear law that is the exact Jacobian.
-    /// For the reciprocal laws it is the secant stiffness: exact across the offset, while along
-    /// it the exact term is smaller (negative beyond `d = ε`, where the pull weakens with
-    /// distance) and would make the system indefinite. Overestimating a stiffness in implicit
+    /// (`I` for a point, `I − d dᵀ` for a ray). For the unclipped linear law that is the exact
+    /// Jacobian. Otherwise it is the secant stiffness: exact across the offset, while along it
+    /// the exact term is smaller (zero where the force is clipped, negative beyond `d = ε`
+    /// for the reciprocal laws, where the pull weakens with distance) and would make the system
+    /// indefinite. Overestimating a stiffness in implicit
     /// Euler only damps the motion it governs, so the step stays stable however strong the
     /// attractor (`tests/attractors.rs` sweeps the stiffness up to a peak `κ` of 1e6 N/m).
     /// The forces alone, with no Jacobian, diverge in that sweep from `k` = 10 N·m
@@ -366,6 +460,47 @@ mod tests {
         }
     }
 
+    /// Clipped, every law's pull is the smaller of the law's and the cap, and the energy is
+    /// still its integral, across both ends of the clipped range.
+    #[test]
+    fn capped_force_is_clipped_and_energy_is_its_integral() {
+        let x = triangle();
+        let cap = 0.5;
+        for law in LAWS {
+            // The weakest never reaches the cap; the others cross it once or twice.
+            for k in [1e-4, 0.02, 2.0, 300.0] {
+                let base = Attractor {
+                    stiffness: k,
+                    ..attractor(AttractorTarget::Point(Vec3::zeros()), law)
+                };
+                let p = base.surface_point(&x);
+                let at = |d: Real, max_force: Real| Attractor {
+                    target: AttractorTarget::Point(p + Vec3::new(d, 0.0, 0.0)),
+                    max_force,
+                    ..base
+                };
+                let mut d = 1e-6;
+                while d < 10.0 {
+                    let f = at(d, cap).force(&x).norm();
+                    let law_f = at(d, Real::INFINITY).force(&x).norm();
+                    assert!(
+                        (f - law_f.min(cap)).abs() <= 1e-12 * law_f.max(1.0),
+                        "{law:?}, k {k}, d {d}: {f} vs law {law_f}"
+                    );
+                    let h = d * 1e-5;
+                    let de = (at(d + h, cap).energy(&x) - at(d - h, cap).energy(&x)) / (2.0 * h);
+                    assert!(
+                        (de - f).abs() <= 1e-4 * f + 1e-9,
+                        "{law:?}, k {k}, d {d}: dE/dd {de} vs |F| {f}"
+                    );
+                    d *= 1.07;
+                }
+                let (_, block) = at(0.3, cap).linearise(p);
+                assert!(block.iter().all(|v| v.is_finite()));
+            }
+        }
+    }
+
     /// The linear law's block is the exact Jacobian: a finite difference of the force agrees.
     #[test]
     fn linear_block_is_minus_the_force_jacobian() {
@@ -448,6 +583,10 @@ mod tests {
             (
                 good.with_softening(0.0),
                 AttractorError::BadSoftening { softening: 0.0 },
+            ),
+            (
+                good.with_max_force(0.0),
+                AttractorError::BadMaxForce { max_force: 0.0 },
             ),
             (
                 Attractor {

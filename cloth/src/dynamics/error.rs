@@ -53,6 +53,8 @@ pub enum AttractorError {
     BadStiffness { stiffness: Real },
     #[error("softening distance {softening} m is not finite and > 0")]
     BadSoftening { softening: Real },
+    #[error("force cap {max_force} N is not > 0")]
+    BadMaxForce { max_force: Real },
     #[error("its target is not finite")]
     NonFiniteTarget,
     #[error("its ray has no direction")]

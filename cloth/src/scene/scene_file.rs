@@ -197,6 +197,9 @@ pub(crate) struct TrackingTable {
     /// m; absent means `Attractor::DEFAULT_SOFTENING`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub softening: Option<Real>,
+    /// N; absent means `AttractorSettings::DEFAULT_MAX_FORCE`, `inf` no cap.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<Real>,
 }
 
 /// `law = "linear" | "reciprocal" | "inverse-square"`: the names of `AttractionLaw`.

@@ -845,6 +845,32 @@ fn tracking_softening_must_be_positive_and_finite() {
 }
 
 #[test]
+fn tracking_force_cap_defaults_is_read_and_must_be_positive() {
+    let default = parse(&with_tracking("tracks = \"t.json\"\nstiffness = 1.0")).expect("valid");
+    assert_eq!(
+        default.tracking.as_ref().unwrap().attractor.max_force,
+        crate::tracks::AttractorSettings::DEFAULT_MAX_FORCE
+    );
+    for (text, expected) in [("0.25", 0.25), ("inf", f64::INFINITY)] {
+        let s = parse(&with_tracking(&format!(
+            "tracks = \"t.json\"\nstiffness = 1.0\nmax_force = {text}"
+        )))
+        .expect("valid cap");
+        assert_eq!(s.tracking.as_ref().unwrap().attractor.max_force, expected);
+        assert_round_trips(&s);
+    }
+    for bad in ["0.0", "-1.0", "nan"] {
+        let err = rejected(
+            &with_tracking(&format!(
+                "tracks = \"t.json\"\nstiffness = 1.0\nmax_force = {bad}"
+            )),
+            &["tracking.max_force"],
+        );
+        assert_invalid_value(&err, "tracking.max_force");
+    }
+}
+
+#[test]
 fn tracking_path_is_required_and_stays_inside_the_scene() {
     let err = rejected(&with_tracking("stiffness = 1.0"), &["tracks"]);
     assert!(matches!(err, SceneError::Parse { .. }), "{err:?}");

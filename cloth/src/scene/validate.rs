@@ -211,12 +211,17 @@ impl Validator<'_> {
         if !(softening.is_finite() && softening > 0.0) {
             return Err(self.invalid("tracking.softening", softening, "must be finite and > 0"));
         }
+        let max_force = t.max_force.unwrap_or(AttractorSettings::DEFAULT_MAX_FORCE);
+        if max_force.is_nan() || max_force <= 0.0 {
+            return Err(self.invalid("tracking.max_force", max_force, "must be > 0 (inf: no cap)"));
+        }
         Ok(TrackingSettings {
             tracks: t.tracks,
             attractor: AttractorSettings {
                 law: t.law.into(),
                 stiffness: t.stiffness,
                 softening,
+                max_force,
             },
         })
     }
@@ -547,6 +552,7 @@ impl From<&Scene> for SceneFile {
                 law: t.attractor.law.into(),
                 stiffness: t.attractor.stiffness,
                 softening: Some(t.attractor.softening),
+                max_force: Some(t.attractor.max_force),
             }),
         }
     }

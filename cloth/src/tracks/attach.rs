@@ -4,7 +4,8 @@ use crate::model::{ClothGrid, Pose};
 
 use super::{Anchor, Observation, Target};
 
-/// How observations pull on the cloth: one law, stiffness and softening for all of them.
+/// How observations pull on the cloth: one law, stiffness, softening and force cap for all of
+/// them.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AttractorSettings {
     pub law: AttractionLaw,
@@ -12,15 +13,23 @@ pub struct AttractorSettings {
     pub stiffness: Real,
     /// `ε` of the reciprocal laws, m, > 0.
     pub softening: Real,
+    /// Largest pull of one attractor, N, > 0 (`INFINITY`: none).
+    pub max_force: Real,
 }
 
 impl AttractorSettings {
+    /// Force cap unless set otherwise, N: half the weight of a 1 m² light cotton (0.2 kg/m²),
+    /// twice the reciprocal law's peak at k = 0.01 N·m and ε = 1 cm. Forty such pulls at
+    /// cross purposes crumple the default fabric but do not tear it (`tests/attractors.rs`).
+    pub const DEFAULT_MAX_FORCE: Real = 1.0;
+
     /// A linear law with stiffness `stiffness`, N/m.
     pub fn linear(stiffness: Real) -> AttractorSettings {
         AttractorSettings {
             law: AttractionLaw::Linear,
             stiffness,
             softening: Attractor::DEFAULT_SOFTENING,
+            max_force: AttractorSettings::DEFAULT_MAX_FORCE,
         }
     }
 }
@@ -74,7 +83,8 @@ pub fn frame_attractors(
             };
             Some(
                 Attractor::new(triangle, weights, target, settings.law, settings.stiffness)
-                    .with_softening(settings.softening),
+                    .with_softening(settings.softening)
+                    .with_max_force(settings.max_force),
             )
         })
         .collect()
