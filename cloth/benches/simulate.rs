@@ -5,7 +5,8 @@
 //!
 //! `attract`: the cost of attractors, as one frame of that second on the 20×20 grid with no
 //! attractors and with 50 of each law, their markers 1 cm off where the frame takes the cloth,
-//! and with 50 that do not pull (stiffness 0), whose cost is the attractors' bookkeeping alone.
+//! with 50 that do not pull (stiffness 0), whose cost is the attractors' bookkeeping alone,
+//! and with 700 reciprocal ones, as many as Lucas–Kanade tracks give a frame of that scene.
 //!
 //! `self_collision`: the cost of self-collision, as one frame of the full 20×20 lift-corner
 //! clip with it off and on (default 5 mm thickness), from the state the clip reaches with it
@@ -107,21 +108,23 @@ fn simulate(c: &mut Criterion) {
 
 /// Attractors in the attract bench.
 const ATTRACTORS: usize = 50;
+/// Attractors in its busiest case.
+const MANY_ATTRACTORS: usize = 700;
 
-/// `ATTRACTORS` attractors of `law` spread over the triangles, each 1 cm off its surface
-/// point in `x`.
+/// `count` attractors of `law` spread over the triangles, each 1 cm off its surface point in
+/// `x`.
 fn spread_attractors(
     synth: &SynthScene,
     x: &[Vec3],
     law: AttractionLaw,
     stiffness: f64,
+    count: usize,
 ) -> Vec<Attractor> {
     let triangles = synth.scene.grid.triangles();
-    let stride = triangles.len() / ATTRACTORS;
-    (0..ATTRACTORS)
+    (0..count)
         .map(|k| {
             let probe = Attractor::new(
-                triangles[k * stride],
+                triangles[k * triangles.len() / count],
                 [0.2, 0.3, 0.5],
                 AttractorTarget::Point(Vec3::zeros()),
                 law,
@@ -164,19 +167,23 @@ fn attract(c: &mut Criterion) {
         // bookkeeping alone.
         (
             "linear_k0",
-            spread_attractors(&synth, &x, AttractionLaw::Linear, 0.0),
+            spread_attractors(&synth, &x, AttractionLaw::Linear, 0.0, ATTRACTORS),
         ),
         (
             "linear",
-            spread_attractors(&synth, &x, AttractionLaw::Linear, 100.0),
+            spread_attractors(&synth, &x, AttractionLaw::Linear, 100.0, ATTRACTORS),
         ),
         (
             "reciprocal",
-            spread_attractors(&synth, &x, AttractionLaw::Reciprocal, 0.01),
+            spread_attractors(&synth, &x, AttractionLaw::Reciprocal, 0.01, ATTRACTORS),
+        ),
+        (
+            "reciprocal_700",
+            spread_attractors(&synth, &x, AttractionLaw::Reciprocal, 0.01, MANY_ATTRACTORS),
         ),
         (
             "inverse_square",
-            spread_attractors(&synth, &x, AttractionLaw::InverseSquare, 1e-4),
+            spread_attractors(&synth, &x, AttractionLaw::InverseSquare, 1e-4, ATTRACTORS),
         ),
     ];
     let mut group = c.benchmark_group("attract_20x20_frame");

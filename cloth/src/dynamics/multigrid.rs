@@ -17,7 +17,7 @@ use crate::math::{Real, Vec3};
 use crate::model::{ClothGrid, Fabric};
 
 use super::springs::SpringSet;
-use super::system::ImplicitSystem;
+use super::system::{AttractionTerm, ImplicitSystem};
 
 /// Grids whose shorter side has fewer particles than this are solved with plain Jacobi: below
 /// about 12×12 a V-cycle costs more than the iterations it saves (measured on a lifted corner).
@@ -42,6 +42,9 @@ struct Level {
     /// Per node of this level: the nearest node of the next finer level, whose constraint it
     /// takes.
     nearest: Vec<u32>,
+    /// Per node of the next finer level: the node of this level that weighs most in its
+    /// interpolation, onto which its attractors are lumped.
+    lump: Vec<u32>,
     system: ImplicitSystem,
     positions: Vec<Vec3>,
     r: Vec<Vec3>,
@@ -107,17 +110,9 @@ impl Multigrid {
                 finer.height,
             );
             let sample = grid_weights(&finer, &coarse);
-            let nearest = sample
-                .iter()
-                .map(|s| {
-                    s.iter()
-                        .fold(
-                            (0, -1.0),
-                            |best, &(i, w)| if w > best.1 { (i, w) } else { best },
-                        )
-                        .0
-                })
-                .collect();
+            let prolong = grid_weights(&coarse, &finer);
+            let nearest = sample.iter().map(heaviest).collect();
+            let lump = prolong.iter().map(heaviest).collect();
             let n = coarse.len();
             levels.push(Level {
                 springs: SpringSet::new(&coarse, fabric),
@@ -126,9 +121,10 @@ impl Multigrid {
                     .iter()
                     .map(|a| a * fabric.density)
                     .collect(),
-                prolong: grid_weights(&coarse, &finer),
+                prolong,
                 sample,
                 nearest,
+                lump,
                 system: ImplicitSystem::default(),
                 positions: vec![Vec3::zeros(); n],
                 r: vec![Vec3::zeros(); n],
@@ -149,11 +145,16 @@ impl Multigrid {
     }
 
     /// Linearises every coarse level at the fine positions `x`, with step `h` and mass damping
-    /// `damping`. Air drag and attractors are left out of the coarse levels: they only weaken
-    /// the correction. The cycle stays symmetric positive definite because any such coarse
-    /// operator keeps it so as long as the fine smoother, which includes them, converges.
-    pub fn linearise(&mut self, x: &[Vec3], h: Real, damping: Real) {
+    /// `damping`, and the fine level's `attraction` terms lumped onto each level's nodes.
+    ///
+    /// Air drag is left out of the coarse levels: it only weakens the correction. Attractors
+    /// are not: a strong one (`h² κ` above its particles' mass) left out makes the coarse
+    /// correction overshoot where it pulls, and CG then needs several times the iterations.
+    /// The cycle stays symmetric positive definite because any symmetric positive coarse
+    /// operator keeps it so as long as the fine smoother converges.
+    pub fn linearise(&mut self, x: &[Vec3], h: Real, damping: Real, attraction: &[AttractionTerm]) {
         let mut finer = x;
+        let mut terms = attraction.to_vec();
         for level in &mut self.levels {
             for (p, s) in level.positions.iter_mut().zip(&level.sample) {
                 *p = s.iter().map(|&(i, w)| finer[i as usize] * w).sum();
@@ -161,6 +162,10 @@ impl Multigrid {
             level
                 .system
                 .linearise(&level.springs, &level.mass, &level.positions, h, damping);
+            for t in &mut terms {
+                *t = lumped(t, &level.lump);
+            }
+            level.system.attraction.extend_from_slice(&terms);
             level.system.build_preconditioner(&level.springs);
             finer = &level.positions;
         }
@@ -196,6 +201,46 @@ impl Multigrid {
         let Multigrid { levels, fine_t } = self;
         fine_t.resize(r.len(), Vec3::zeros());
         vcycle(system, springs, r, z, fine_t, levels);
+    }
+}
+
+/// The node that weighs most in a stencil.
+fn heaviest(s: &Stencil) -> u32 {
+    s.iter()
+        .fold(
+            (0, -1.0),
+            |best, &(i, w)| if w > best.1 { (i, w) } else { best },
+        )
+        .0
+}
+
+/// `term` with each corner moved to its coarse node `lump[corner]`. Corners that land on the
+/// same node are merged (their weights add), and the freed slots get weight 0 on other nodes,
+/// so that the smoother's diagonal sees each node's whole weight.
+fn lumped(term: &AttractionTerm, lump: &[u32]) -> AttractionTerm {
+    let mut corners = [u32::MAX; 3];
+    let mut weights = [0.0; 3];
+    let mut used = 0;
+    for (&c, &w) in term.corners.iter().zip(&term.weights) {
+        let node = lump[c as usize];
+        match corners[..used].iter().position(|&n| n == node) {
+            Some(k) => weights[k] += w,
+            None => {
+                corners[used] = node;
+                weights[used] = w;
+                used += 1;
+            }
+        }
+    }
+    let taken = corners;
+    let mut spare = (0..).filter(|n| !taken[..used].contains(n));
+    for slot in &mut corners[used..] {
+        *slot = spare.next().unwrap_or_default();
+    }
+    AttractionTerm {
+        corners,
+        weights,
+        block: term.block,
     }
 }
 
@@ -257,8 +302,8 @@ mod tests {
         check_vcycle(&[]);
     }
 
-    /// Attractors enter the fine level only; the cycle must stay symmetric and positive with
-    /// them, strong ones included.
+    /// Attractors are lumped onto the coarse levels; the cycle must stay symmetric and
+    /// positive with them, strong ones included, and with corners that share a coarse node.
     #[test]
     fn vcycle_is_symmetric_and_positive_with_attractors() {
         let ray = [0.8, -0.3, -0.2, 0.5, -0.4, 0.7];
@@ -272,6 +317,23 @@ mod tests {
             })
             .collect();
         check_vcycle(&terms);
+    }
+
+    /// Lumping keeps an attractor's total weight and gives each coarse node one slot.
+    #[test]
+    fn lumped_terms_merge_corners_that_share_a_node() {
+        let term = AttractionTerm {
+            corners: [4, 5, 9],
+            weights: [0.2, 0.3, 0.5],
+            block: [1.0, 0.0, 0.0, 1.0, 0.0, 1.0],
+        };
+        let lump: Vec<u32> = (0..12).map(|i| [0, 2, 2, 7][i % 4]).collect();
+        // Corner 4 lands on node 0, corners 5 and 9 on node 2.
+        let t = lumped(&term, &lump);
+        assert_eq!(t.corners[..2], [0, 2]);
+        assert_eq!(t.weights, [0.2, 0.8, 0.0]);
+        assert!(t.corners[2] != 0 && t.corners[2] != 2);
+        assert_eq!(t.block, term.block);
     }
 
     fn check_vcycle(attraction: &[AttractionTerm]) {
@@ -298,7 +360,7 @@ mod tests {
             .collect();
         let mut mg = Multigrid::new(&grid, &fabric);
         assert!(!mg.is_empty());
-        mg.linearise(&x, 0.01, 0.1);
+        mg.linearise(&x, 0.01, 0.1, &system.attraction);
         mg.set_constraints(&mut system);
         let vector = |seed: Real| -> Vec<Vec3> {
             let mut v: Vec<Vec3> = (0..grid.len())

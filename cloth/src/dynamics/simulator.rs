@@ -466,7 +466,7 @@ impl Simulator {
             });
         }
         system.build_preconditioner(&self.springs);
-        multigrid.linearise(x, h, damping);
+        multigrid.linearise(x, h, damping, &system.attraction);
     }
 
     /// Marks driven and resting particles as constrained and sets their prescribed Δv. A

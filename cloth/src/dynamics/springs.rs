@@ -111,6 +111,26 @@ impl SpringSet {
         self.stiffness.push(k);
     }
 
+    /// The index in `pairs` of the spring joining particles `a` and `b`: grid neighbours
+    /// along u, along v or across a cell. `None` for any other two particles.
+    pub(crate) fn edge(&self, a: u32, b: u32) -> Option<usize> {
+        let (nu, nv) = (self.nu, self.nv);
+        let (a, b) = (a.min(b) as usize, a.max(b) as usize);
+        let ((ia, ja), (ib, jb)) = ((a % nu, a / nu), (b % nu, b / nu));
+        if jb >= nv {
+            return None;
+        }
+        let along_v = nv * (nu - 1);
+        let diagonals = along_v + nu * (nv - 1);
+        match (jb - ja, ib as isize - ia as isize) {
+            (0, 1) => Some(ja * (nu - 1) + ia),
+            (1, 0) => Some(along_v + ia * (nv - 1) + ja),
+            (1, 1) => Some(diagonals + 2 * (ja * (nu - 1) + ia)),
+            (1, -1) => Some(diagonals + 2 * (ja * (nu - 1) + ib) + 1),
+            _ => None,
+        }
+    }
+
     /// Number of stretch and shear springs.
     pub fn len(&self) -> usize {
         self.pairs.len()
@@ -159,6 +179,22 @@ impl SpringSet {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn edge_finds_every_spring_and_nothing_else() {
+        let grid = ClothGrid::new(5, 4, 1.0, 0.8);
+        let springs = SpringSet::new(&grid, &Fabric::default());
+        for (k, &[a, b]) in springs.pairs.iter().enumerate() {
+            assert_eq!(springs.edge(a, b), Some(k), "{a}-{b}");
+            assert_eq!(springs.edge(b, a), Some(k), "{b}-{a}");
+        }
+        let n = grid.len() as u32;
+        let joined = (0..n)
+            .flat_map(|a| (0..n).map(move |b| (a, b)))
+            .filter(|&(a, b)| springs.edge(a, b).is_some())
+            .count();
+        assert_eq!(joined, 2 * springs.len());
+    }
 
     /// Stretching a cloth uniformly by a strain ε stores ½ E ε² per unit area whatever the
     /// resolution (with shear off, only the structural springs along u act).

@@ -48,6 +48,11 @@ pub(crate) struct ImplicitSystem {
     pub bend: Vec<Real>,
     /// Per attractor, its linearised term of A (`attractor.rs`); empty when there are none.
     pub attraction: Vec<AttractionTerm>,
+    /// The attraction terms folded by `build_preconditioner`: per particle a diagonal block
+    /// (empty when there are no attractors), the rest going into `blocks`.
+    attraction_diag: Vec<[Real; 6]>,
+    /// The attraction terms whose corners are not joined by springs, applied one by one.
+    attraction_unfolded: Vec<AttractionTerm>,
     /// Jacobi preconditioner: the inverse of A's diagonal, per particle and axis.
     pub inv_diag: Vec<Vec3>,
     /// Per particle, the multigrid smoother's block: A's diagonal block plus
@@ -264,13 +269,56 @@ impl ImplicitSystem {
                 out_next[i] += lap;
             }
         }
-        for t in &self.attraction {
+        for ((o, x), m) in out.iter_mut().zip(p).zip(&self.attraction_diag) {
+            *o += block_mul(m, *x);
+        }
+        for t in &self.attraction_unfolded {
             let [a, b, c] = t.corners.map(|i| i as usize);
             let [wa, wb, wc] = t.weights;
             let y = block_mul(&t.block, p[a] * wa + p[b] * wb + p[c] * wc);
             out[a] += y * wa;
             out[b] += y * wb;
             out[c] += y * wc;
+        }
+    }
+
+    /// Folds the attraction terms into the spring blocks and a diagonal block per particle,
+    /// so that `apply` costs the same however many attractors there are.
+    ///
+    /// A term is `a aᵀ ⊗ B` with `a = Σᵢ wᵢ eᵢ` over its corners, and with `s = Σᵢ wᵢ`,
+    /// `a aᵀ = Σᵢ s wᵢ eᵢ eᵢᵀ − Σᵢ<ⱼ wᵢ wⱼ (eᵢ − eⱼ)(eᵢ − eⱼ)ᵀ`: diagonal blocks, and spring-like
+    /// blocks on the triangle's edges, which are springs of the grid.
+    fn fold_attraction(&mut self, springs: &SpringSet, n: usize) {
+        self.attraction_diag.clear();
+        self.attraction_unfolded.clear();
+        if self.attraction.is_empty() {
+            return;
+        }
+        self.attraction_diag.resize(n, [0.0; 6]);
+        for t in &self.attraction {
+            let pairs = [(0, 1), (0, 2), (1, 2)].map(|(i, j)| {
+                let w = t.weights[i] * t.weights[j];
+                let edge = springs.edge(t.corners[i], t.corners[j]);
+                (w, edge)
+            });
+            if pairs.iter().any(|&(w, edge)| w != 0.0 && edge.is_none()) {
+                self.attraction_unfolded.push(*t);
+                continue;
+            }
+            let s: Real = t.weights.iter().sum();
+            for (&c, &w) in t.corners.iter().zip(&t.weights) {
+                let d = &mut self.attraction_diag[c as usize];
+                for (dk, bk) in d.iter_mut().zip(&t.block) {
+                    *dk += s * w * bk;
+                }
+            }
+            for (w, edge) in pairs {
+                if let (Some(e), true) = (edge, w != 0.0) {
+                    for (mk, bk) in self.blocks[e].iter_mut().zip(&t.block) {
+                        *mk -= w * bk;
+                    }
+                }
+            }
         }
     }
 
@@ -289,6 +337,7 @@ impl ImplicitSystem {
                 k * s + t * d.z * d.z,
             ]
         }));
+        self.fold_attraction(springs, n);
         // A's diagonal blocks, and the absolute row sums of its off-diagonal blocks.
         let mut diag: Vec<Mat3> = self.diag.iter().map(|&m| Mat3::identity() * m).collect();
         let mut off = vec![Vec3::zeros(); n];
@@ -307,6 +356,9 @@ impl ImplicitSystem {
             off[a as usize] += rows;
             off[b as usize] += rows;
         }
+        for (di, m) in diag.iter_mut().zip(&self.attraction_diag) {
+            *di += Mat3::new(m[0], m[1], m[2], m[1], m[3], m[4], m[2], m[4], m[5]);
+        }
         // The stencil k w wᵀ with w = (1, −2, 1), times the identity.
         for (&[a, b, c], &k) in springs.bends.iter().zip(&self.bend) {
             for (i, w_ii, w_off) in [(a, 1.0, 3.0), (b, 4.0, 4.0), (c, 1.0, 3.0)] {
@@ -314,8 +366,8 @@ impl ImplicitSystem {
                 off[i as usize] += Vec3::repeat(w_off * k);
             }
         }
-        // Attractors couple their triangle's corners: wᵢ² B on the diagonal, wᵢ wⱼ B off it.
-        for t in &self.attraction {
+        // Unfolded attractors couple their corners: wᵢ² B on the diagonal, wᵢ wⱼ B off it.
+        for t in &self.attraction_unfolded {
             let m = &t.block;
             let block = Mat3::new(m[0], m[1], m[2], m[1], m[3], m[4], m[2], m[4], m[5]);
             let rows = Vec3::new(
