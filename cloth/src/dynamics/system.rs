@@ -579,6 +579,14 @@ mod tests {
     /// takes `wᵢ² B`'s diagonal.
     #[test]
     fn attraction_terms_couple_corners_by_weight_products() {
+        // A triangle of the grid, folded into the spring blocks, and three particles that
+        // springs do not join, applied term by term.
+        for corners in [[5, 6, 10], [0, 5, 15]] {
+            check_attraction_term(corners);
+        }
+    }
+
+    fn check_attraction_term(corners: [u32; 3]) {
         let grid = ClothGrid::new(4, 4, 1.0, 1.0);
         let springs = SpringSet::new(&grid, &Fabric::default());
         let x = grid.flat_positions(&Default::default());
@@ -592,7 +600,7 @@ mod tests {
             .collect();
         system.apply(&springs, &v, &mut without);
         let term = AttractionTerm {
-            corners: [5, 6, 10],
+            corners,
             weights: [0.2, 0.3, 0.5],
             block: [2.0, 0.1, -0.2, 3.0, 0.4, 1.5],
         };
@@ -616,7 +624,7 @@ mod tests {
             }
             assert!(
                 (with[p] - expected).norm() < 1e-12,
-                "row {p}: {} vs {expected}",
+                "{corners:?}, row {p}: {} vs {expected}",
                 with[p]
             );
             let inv = diag.map(|d| 1.0 / d);
