@@ -6,7 +6,7 @@
 
 use clothfit_cloth::dynamics::{
     AttractionLaw, Attractor, AttractorError, AttractorTarget, ClothState, SimError, SimParams,
-    Simulator, Substeps,
+    Simulator, SpringSet, Substeps,
 };
 use clothfit_cloth::math::{Real, Vec3};
 use clothfit_cloth::model::{ClothGrid, Fabric};
@@ -402,25 +402,6 @@ fn linear_attractors_are_stable_over_eight_decades_of_stiffness() {
     sweep_stiffness(AttractionLaw::Linear, -2..=6, 1e-5);
 }
 
-/// Largest strain `|l / L − 1|` over the grid's row and column neighbours.
-fn max_strain(grid: &ClothGrid, x: &[Vec3]) -> Real {
-    let (du, dv) = grid.spacing();
-    let n = 20;
-    let mut worst: Real = 0.0;
-    for i in 0..n {
-        for j in 0..n {
-            let p = x[grid.index(i, j)];
-            if i + 1 < n {
-                worst = worst.max(((x[grid.index(i + 1, j)] - p).norm() / du - 1.0).abs());
-            }
-            if j + 1 < n {
-                worst = worst.max(((x[grid.index(i, j + 1)] - p).norm() / dv - 1.0).abs());
-            }
-        }
-    }
-    worst
-}
-
 /// Forty strong attractors on a cloth lying flat, each toward its own wrong target up to
 /// 30 cm off in a random direction (mismatched tracks), for one second: the largest strain
 /// over the run, or why it stopped.
@@ -452,13 +433,14 @@ fn wrong_targets_strain(law: AttractionLaw, k: Real, max_force: Real) -> Result<
             Attractor { target, ..probe }.with_max_force(max_force)
         })
         .collect();
+    let springs = SpringSet::new(&grid, &Fabric::default());
     let mut worst: Real = 0.0;
     for frame in 1..=25 {
         s.set_attractors(&attractors)
             .map_err(|e| format!("rejected: {e}"))?;
         s.advance_frame(DT, &[])
             .map_err(|e| format!("frame {frame}: {e}"))?;
-        worst = worst.max(max_strain(&grid, &s.state().positions));
+        worst = worst.max(springs.max_structural_strain(&s.state().positions));
     }
     Ok(worst)
 }
