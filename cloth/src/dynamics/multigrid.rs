@@ -153,21 +153,25 @@ impl Multigrid {
     /// The cycle stays symmetric positive definite because any symmetric positive coarse
     /// operator keeps it so as long as the fine smoother converges.
     pub fn linearise(&mut self, x: &[Vec3], h: Real, damping: Real, attraction: &[AttractionTerm]) {
-        let mut finer = x;
-        let mut terms = attraction.to_vec();
-        for level in &mut self.levels {
+        for k in 0..self.levels.len() {
+            let (finer_levels, rest) = self.levels.split_at_mut(k);
+            let level = &mut rest[0];
+            let (finer, finer_terms) = match finer_levels.last() {
+                Some(f) => (&f.positions[..], &f.system.attraction[..]),
+                None => (x, attraction),
+            };
             for (p, s) in level.positions.iter_mut().zip(&level.sample) {
                 *p = s.iter().map(|&(i, w)| finer[i as usize] * w).sum();
             }
             level
                 .system
                 .linearise(&level.springs, &level.mass, &level.positions, h, damping);
-            for t in &mut terms {
-                *t = lumped(t, &level.lump);
-            }
-            level.system.attraction.extend_from_slice(&terms);
+            let lump = &level.lump;
+            level
+                .system
+                .attraction
+                .extend(finer_terms.iter().map(|t| lumped(t, lump)));
             level.system.build_preconditioner(&level.springs);
-            finer = &level.positions;
         }
     }
 
