@@ -111,6 +111,10 @@ pub struct SubmitArgs {
     /// Evaluate every fabric candidate to the end (no early abandonment).
     #[arg(long)]
     pub no_early_abandon: bool,
+    /// Send each fabric candidate to one worker as a whole inner fit, instead of running the
+    /// inner fit here and each frame's trials through the worker pool.
+    #[arg(long)]
+    pub whole_trials: bool,
 }
 
 #[derive(Debug, Args)]
@@ -213,6 +217,10 @@ pub struct BenchServiceArgs {
     /// Also write the table as CSV here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
+    /// Send each fabric candidate to one worker as a whole inner fit, instead of running the
+    /// inner fit here and each frame's trials through the worker pool.
+    #[arg(long)]
+    pub whole_trials: bool,
 }
 
 #[derive(Debug, Args)]
@@ -331,6 +339,10 @@ pub struct FitArgs {
     /// Start each frame's search where the points are, not where their motion predicts.
     #[arg(long)]
     pub no_warm_start: bool,
+    /// Send each fabric candidate to one worker as a whole inner fit, instead of running the
+    /// inner fit here and each frame's trials through the worker pool.
+    #[arg(long)]
+    pub whole_trials: bool,
 }
 
 /// Parses `W,H` with both at least 1.

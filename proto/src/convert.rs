@@ -1,6 +1,7 @@
 //! Conversions between the API's messages and the core's types. Messages from the network are
 //! checked on the way in: a bad value is a [`ConversionError`] naming the field.
 
+use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
 
@@ -133,6 +134,60 @@ impl TryFrom<&pb::Pose> for Pose {
     }
 }
 
+impl From<&ClothState> for pb::ClothState {
+    fn from(s: &ClothState) -> Self {
+        let flat = |v: &[Vec3]| v.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+        pb::ClothState {
+            time: s.time,
+            positions: flat(&s.positions),
+            velocities: flat(&s.velocities),
+            accelerations: flat(&s.acceleration),
+        }
+    }
+}
+
+impl pb::ClothState {
+    /// The state as the core's, checked to hold `particles` particles of finite values.
+    pub fn to_core(&self, particles: usize) -> Result<ClothState, ConversionError> {
+        let vectors = |flat: &[f64], field: &str| {
+            if flat.len() != 3 * particles {
+                return Err(ConversionError::new(
+                    field,
+                    format!(
+                        "has {} values, expected 3 per particle ({})",
+                        flat.len(),
+                        3 * particles
+                    ),
+                ));
+            }
+            if let Some(k) = flat.iter().position(|v| !v.is_finite()) {
+                return Err(ConversionError::new(
+                    format!("{field}[{k}]"),
+                    format!("must be finite, got {}", flat[k]),
+                ));
+            }
+            Ok(flat
+                .chunks_exact(3)
+                .map(|c| Vec3::new(c[0], c[1], c[2]))
+                .collect())
+        };
+        Ok(ClothState {
+            time: finite(self.time, "time")?,
+            positions: vectors(&self.positions, "positions")?,
+            velocities: vectors(&self.velocities, "velocities")?,
+            acceleration: vectors(&self.accelerations, "accelerations")?,
+        })
+    }
+}
+
+/// A message's content hash: hex SHA-256 of its encoding. Scenes and cloth states are known
+/// by it between the coordinator and its workers.
+pub fn content_id(message: &impl prost::Message) -> String {
+    use sha2::{Digest, Sha256};
+    let digest = Sha256::digest(message.encode_to_vec());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// Decodes `values` (frame-major, `per_frame` to a frame) into per-frame rows.
 pub fn frames_of<T: Clone>(values: &[T], per_frame: usize) -> Vec<Vec<T>> {
     if per_frame == 0 {
@@ -156,6 +211,21 @@ mod tests {
         bad.bend = f64::NAN;
         let err = Fabric::try_from(&bad).expect_err("NaN bend");
         assert_eq!(err.field, "bend");
+    }
+
+    #[test]
+    fn a_cloth_state_round_trips_bit_for_bit_and_bad_ones_name_the_field() {
+        let mut state = ClothState::at_rest(vec![Vec3::new(0.1, 0.0, -0.3); 4]);
+        state.velocities[2] = Vec3::new(1.0 / 3.0, -2.5e-17, 7.0);
+        state.acceleration[3] = Vec3::new(0.0, -9.81, 1e300);
+        state.time = 0.125;
+        let wire = pb::ClothState::from(&state);
+        assert_eq!(wire.to_core(4), Ok(state));
+        assert_eq!(content_id(&wire), content_id(&wire.clone()));
+        assert_eq!(wire.to_core(5).expect_err("wrong size").field, "positions");
+        let mut bad = wire;
+        bad.velocities[4] = f64::NAN;
+        assert_eq!(bad.to_core(4).expect_err("NaN").field, "velocities[4]");
     }
 
     #[test]

@@ -20,7 +20,7 @@ mod generated {
     tonic::include_proto!("clothfit.v1");
 }
 
-pub use convert::{finite, frames_of, required, ConversionError};
+pub use convert::{content_id, finite, frames_of, required, ConversionError};
 pub use generated::*;
 pub use scene_bundle::{bundle_files, bundle_from_dir, bundle_from_prepared, scene_id};
 

@@ -8,7 +8,6 @@ use clothfit_cloth::io::{
     load_scene_from, mask_file, mask_path, InMemoryScene, PreparedSceneDir, SCENE_FILE,
 };
 use clothfit_cloth::scene::{SceneData, SceneError};
-use sha2::{Digest, Sha256};
 
 use crate::generated as pb;
 use crate::ConversionError;
@@ -79,8 +78,7 @@ pub fn bundle_from_prepared(
 /// The bundle's content hash: hex SHA-256 of its encoding, the scene's id between the
 /// coordinator and its workers.
 pub fn scene_id(bundle: &pb::SceneBundle) -> String {
-    let digest = Sha256::digest(prost::Message::encode_to_vec(bundle));
-    digest.iter().map(|b| format!("{b:02x}")).collect()
+    crate::content_id(bundle)
 }
 
 /// The bundle as the files of a scene directory, so the core loads it with every check of a

@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
+use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::io::{mask_path, write_mask_png, write_scene};
 use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::raster::BitMask;
@@ -17,12 +18,12 @@ use clothfit_cloth::scene::InitialPose;
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 use clothfit_coordinator::fit::InnerConfig;
 use clothfit_coordinator::service::{
-    is_finished, wire, CoordinatorOptions, CoordinatorService, DispatchConfig,
+    decode_scene, is_finished, wire, CoordinatorOptions, CoordinatorService, DispatchConfig,
 };
 use clothfit_proto::coordinator_client::CoordinatorClient;
 use clothfit_proto::worker_client::WorkerClient;
 use clothfit_proto::worker_server::{Worker, WorkerServer};
-use clothfit_proto::{self as pb, bundle_from_dir, scene_id};
+use clothfit_proto::{self as pb, bundle_from_dir, content_id, scene_id};
 use clothfit_worker::{WorkerOptions, WorkerService};
 use tokio::net::TcpListener;
 use tokio::sync::oneshot;
@@ -102,8 +103,34 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             pose: Some(pb::Pose::from(&Pose::default())),
             frames: 2,
             abandon_above: None,
+            step: None,
         }],
     }
+}
+
+/// A valid frame step of the tiny scene: frame 1 from the flat cloth, driven points held
+/// where they lie, the start state inline.
+fn step_evaluation(scene_id: &str) -> pb::EvaluateRequest {
+    let data = decode_scene(&scene()).expect("the tiny scene decodes");
+    let pose = Pose::default();
+    let start = ClothState::at_rest(data.scene.grid.flat_positions(&pose));
+    let targets: Vec<pb::Vec3> = data
+        .scene
+        .driven
+        .iter()
+        .map(|d| pb::Vec3::from(&start.positions[d.index]))
+        .collect();
+    let state = pb::ClothState::from(&start);
+    let mut request = evaluation(scene_id);
+    request.candidates[0].step = Some(pb::FrameStep {
+        frame: 1,
+        state_id: content_id(&state),
+        state: Some(state),
+        targets,
+        lookahead: Vec::new(),
+        keep_state: true,
+    });
+    request
 }
 
 /// Replaces the first line of `toml` that starts with `key = ` by `line`.
@@ -705,6 +732,118 @@ async fn evaluate_of_zero_frames_names_the_candidates_frames() {
 async fn evaluate_without_inner_settings_names_inner() {
     let missing = |r: &mut pb::EvaluateRequest| r.inner = None;
     worker_rejects(missing, Code::InvalidArgument, &["inner: is missing"]).await;
+}
+
+/// Sends a worker the valid frame step edited by `edit` and checks the rejection.
+async fn worker_rejects_step(edit: impl FnOnce(&mut pb::FrameStep), code: Code, needles: &[&str]) {
+    let (_worker, mut client, scene_id) = loaded_worker().await;
+    let mut request = step_evaluation(&scene_id);
+    edit(request.candidates[0].step.as_mut().expect("a step"));
+    assert_rejected(client.evaluate(request).await, code, needles);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn worker_steps_from_a_state_it_was_sent_and_then_from_the_one_it_kept() {
+    let (_worker, mut client, scene_id) = loaded_worker().await;
+    let first = step_evaluation(&scene_id);
+    let answer = client
+        .evaluate(first.clone())
+        .await
+        .expect("Evaluate a step");
+    let result = answer.into_inner().results.remove(0);
+    let step = result.step.expect("a step's answer");
+    let kept = step.state.expect("the kept state");
+    assert_eq!(step.state_id, content_id(&kept), "kept under its own id");
+    assert!(
+        step.error.is_finite() && step.error >= 0.0,
+        "{}",
+        step.error
+    );
+    // The same step without the state: the worker still holds it.
+    let mut again = first.clone();
+    let sent = again.candidates[0].step.as_mut().expect("a step");
+    sent.state = None;
+    sent.keep_state = false;
+    let result = client
+        .evaluate(again)
+        .await
+        .expect("held start")
+        .into_inner();
+    assert_eq!(
+        result.results[0].step.as_ref().map(|s| s.error),
+        Some(step.error)
+    );
+    // And on from the state it reached.
+    let mut next = first;
+    let sent = next.candidates[0].step.as_mut().expect("a step");
+    (sent.frame, sent.state_id, sent.state) = (2, step.state_id, None);
+    client
+        .evaluate(next)
+        .await
+        .expect("a step from the kept state");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn step_from_a_state_the_worker_does_not_hold_is_failed_precondition() {
+    let unknown = |s: &mut pb::FrameStep| {
+        s.state = None;
+        s.state_id = "f".repeat(64);
+    };
+    worker_rejects_step(
+        unknown,
+        Code::FailedPrecondition,
+        &["candidates[0].step.state_id"],
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn step_with_a_state_of_the_wrong_size_names_its_field() {
+    let short = |s: &mut pb::FrameStep| {
+        if let Some(state) = s.state.as_mut() {
+            state.positions.truncate(3);
+        }
+    };
+    worker_rejects_step(
+        short,
+        Code::InvalidArgument,
+        &["candidates[0].step.state.positions"],
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn step_with_a_state_that_does_not_hash_to_its_id_names_state() {
+    let wrong = |s: &mut pb::FrameStep| s.state_id = "0".repeat(64);
+    worker_rejects_step(wrong, Code::InvalidArgument, &["step.state", "state_id"]).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn step_with_a_nan_target_names_the_target() {
+    let nan = |s: &mut pb::FrameStep| s.targets[0].y = f64::NAN;
+    worker_rejects_step(
+        nan,
+        Code::InvalidArgument,
+        &["candidates[0].step.targets[0].y"],
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn step_with_too_few_targets_names_targets() {
+    let none = |s: &mut pb::FrameStep| s.targets.clear();
+    worker_rejects_step(
+        none,
+        Code::InvalidArgument,
+        &["step.targets", "driven points"],
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn step_to_frame_zero_or_past_the_scene_names_frame() {
+    worker_rejects_step(|s| s.frame = 0, Code::InvalidArgument, &["step.frame"]).await;
+    worker_rejects_step(|s| s.frame = FRAMES, Code::InvalidArgument, &["step.frame"]).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

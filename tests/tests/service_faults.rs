@@ -33,6 +33,7 @@ fn options() -> pb::JobOptions {
         early_abandon: None,
         warm_start: None,
         deterministic: None,
+        frame_steps: None,
     }
 }
 
@@ -91,11 +92,15 @@ async fn client(port: u16) -> CoordinatorClient<Channel> {
 }
 
 async fn submit(port: u16) -> String {
+    submit_with(port, options()).await
+}
+
+async fn submit_with(port: u16, options: pb::JobOptions) -> String {
     client(port)
         .await
         .submit_job(pb::SubmitJobRequest {
             scene: Some(scene().1.clone()),
-            options: Some(options()),
+            options: Some(options),
             name: "fault test".into(),
         })
         .await
@@ -193,6 +198,49 @@ fn one_worker_gives_the_same_result_as_two() {
     let dir = tempfile::tempdir().expect("temp dir");
     let (port, _coordinator, _workers) =
         cluster(dir.path(), 1, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
+    runtime().block_on(async {
+        let id = submit(port).await;
+        assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+}
+
+#[test]
+fn whole_trials_on_the_workers_give_the_same_result_as_frame_steps() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (port, _coordinator, _workers) =
+        cluster(dir.path(), 2, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
+    runtime().block_on(async {
+        let whole = pb::JobOptions {
+            frame_steps: Some(false),
+            ..options()
+        };
+        let id = submit_with(port, whole).await;
+        assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+}
+
+#[test]
+fn workers_that_keep_almost_no_start_states_are_sent_them_again() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let port = free_port();
+    let _coordinator = start(
+        &coordinator_args(
+            port,
+            &dir.path().join("data"),
+            NORMAL_TIMEOUT_MS,
+            NORMAL_DEADLINE_S,
+        ),
+        dir.path().join("coordinator.log"),
+    );
+    // With no room, a worker keeps only its latest state: most steps find theirs evicted,
+    // answer FAILED_PRECONDITION, and must be sent again with the state.
+    let mut args = worker_args(port);
+    args.extend(["--max-cache-mib".to_string(), "0".to_string()]);
+    let _workers: Vec<Process> = (0..2)
+        .map(|k| start(&args, dir.path().join(format!("worker-{k}.log"))))
+        .collect();
     runtime().block_on(async {
         let id = submit(port).await;
         assert_same_fit(&finished_result(port, &id).await, reference());

@@ -32,7 +32,8 @@ pub struct WorkerArgs {
     /// Candidates evaluated at once (default: the machine's cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Bound on the memory of cached scenes, MiB.
+    /// Bound on the memory of cached scenes, MiB; the start states of frame steps get a
+    /// quarter of it again.
     #[arg(long, default_value_t = 1024)]
     pub max_cache_mib: usize,
     /// Largest gRPC message accepted or sent, MiB.

@@ -4,7 +4,8 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-use clothfit_coordinator::fit::{fit_frames, TrialOutcome};
+use clothfit_cloth::dynamics::ClothState;
+use clothfit_coordinator::fit::{fit_frames, run_step, Trial, TrialOutcome};
 use clothfit_coordinator::service::{decode_scene, wire, JOB_HEADER, WORKER_HEADER};
 use clothfit_proto::security::{ClientSecurity, ServerSecurity};
 use clothfit_proto::worker_server::{Worker, WorkerServer};
@@ -16,13 +17,15 @@ use tonic::{Request, Response, Status};
 use tracing::{debug, info, info_span, Instrument, Span};
 
 use crate::scene_cache::{LoadedScene, SceneCache};
+use crate::step_cache::StepCache;
 
 /// How a worker runs.
 #[derive(Clone, Debug)]
 pub struct WorkerOptions {
     /// Candidates evaluated at once.
     pub threads: usize,
-    /// Bound on the estimated memory of cached scenes.
+    /// Bound on the estimated memory of cached scenes; frame steps' start states get a
+    /// quarter of it again.
     pub max_cache_bytes: usize,
     /// Largest message accepted or sent.
     pub max_message_bytes: usize,
@@ -48,6 +51,7 @@ impl Default for WorkerOptions {
 #[derive(Clone)]
 pub struct WorkerService {
     scenes: Arc<SceneCache>,
+    steps: Arc<StepCache>,
     slots: Arc<Semaphore>,
     options: WorkerOptions,
 }
@@ -56,6 +60,7 @@ impl WorkerService {
     pub fn new(options: WorkerOptions) -> WorkerService {
         WorkerService {
             scenes: Arc::new(SceneCache::new(options.max_cache_bytes)),
+            steps: Arc::new(StepCache::new(options.max_cache_bytes / 4)),
             slots: Arc::new(Semaphore::new(options.threads.max(1))),
             options,
         }
@@ -132,25 +137,49 @@ impl Worker for WorkerService {
             return Err(Status::invalid_argument("candidates: is empty"));
         }
         let frames = scene.data.scene.frames;
-        let trials = request
+        let work = request
             .candidates
             .iter()
             .enumerate()
             .map(|(k, c)| {
-                wire::trial(c, frames)
-                    .map(|t| (c.id, t))
-                    .map_err(|e| Status::invalid_argument(format!("candidates[{k}].{e}")))
+                let invalid = |e: clothfit_proto::ConversionError| {
+                    Status::invalid_argument(format!("candidates[{k}].{e}"))
+                };
+                let work = match &c.step {
+                    None => Work::Fit(wire::trial(c, frames).map_err(invalid)?),
+                    Some(_) => {
+                        let mut step = wire::step_input(c, &scene.data.scene).map_err(invalid)?;
+                        // Taken now, so that no eviction can take it away before the step runs.
+                        let start = match step.state.take() {
+                            Some(state) => {
+                                let state = Arc::new(state);
+                                self.steps.keep_state(step.state_id.clone(), Arc::clone(&state));
+                                state
+                            }
+                            None => self.steps.state(&step.state_id).ok_or_else(|| {
+                                Status::failed_precondition(format!(
+                                    "candidates[{k}].step.state_id: state {:?} is not held here; send it",
+                                    step.state_id
+                                ))
+                            })?,
+                        };
+                        Work::Step(step, start)
+                    }
+                };
+                Ok::<_, Status>((c.id, work))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let cancel = Arc::new(AtomicBool::new(false));
         let _stop = CancelOnDrop(Arc::clone(&cancel));
-        let runs = trials.into_iter().map(|(id, trial)| {
-            let (scene, inner, cancel, slots) = (
+        let runs = work.into_iter().map(|(id, work)| {
+            let (scene, inner, cancel, slots, steps) = (
                 Arc::clone(&scene),
                 inner.clone(),
                 Arc::clone(&cancel),
                 Arc::clone(&self.slots),
+                Arc::clone(&self.steps),
             );
+            let scene_id = request.scene_id.clone();
             let span = span.clone();
             async move {
                 let _slot = slots
@@ -159,24 +188,21 @@ impl Worker for WorkerService {
                     .map_err(|_| Status::unavailable("the worker is shutting down"))?;
                 let started = std::time::Instant::now();
                 let current = Span::current();
-                let outcome = tokio::task::spawn_blocking(move || {
+                let mut result = tokio::task::spawn_blocking(move || {
                     let _span = current.entered();
-                    let fit = fit_frames(
-                        &scene.data.scene,
-                        &scene.observations,
-                        &trial.fabric,
-                        &trial.pose,
-                        trial.frames,
-                        &inner,
-                        trial.abandon_above,
-                        &cancel,
-                    );
-                    TrialOutcome::from(fit)
+                    match work {
+                        Work::Fit(trial) => fit(&scene, &trial, &inner, &cancel, id),
+                        Work::Step(step, start) => {
+                            step_here(&steps, &scene_id, &scene, &step, &start, id)
+                        }
+                    }
                 })
                 .await
-                .unwrap_or_else(|e| TrialOutcome::failed(format!("the evaluation panicked: {e}")));
-                debug!(candidate = id, error = outcome.total_error, "evaluated");
-                let mut result = wire::candidate_result(id, &outcome);
+                .unwrap_or_else(|e| {
+                    let failed = TrialOutcome::failed(format!("the evaluation panicked: {e}"));
+                    wire::candidate_result(id, &failed)
+                });
+                debug!(candidate = id, error = result.total_error, "evaluated");
                 result.seconds = started.elapsed().as_secs_f64();
                 Ok::<_, Status>(result)
             }
@@ -188,6 +214,63 @@ impl Worker for WorkerService {
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Response::new(pb::EvaluateResponse { results }))
     }
+}
+
+/// One candidate's work: a whole inner fit, or one frame step of a fit the coordinator runs.
+enum Work {
+    Fit(Trial),
+    Step(wire::StepInput, Arc<ClothState>),
+}
+
+fn fit(
+    scene: &LoadedScene,
+    trial: &Trial,
+    inner: &clothfit_coordinator::fit::InnerConfig,
+    cancel: &AtomicBool,
+    id: u64,
+) -> pb::CandidateResult {
+    let fit = fit_frames(
+        &scene.data.scene,
+        &scene.observations,
+        &trial.fabric,
+        &trial.pose,
+        trial.frames,
+        inner,
+        trial.abandon_above,
+        cancel,
+    );
+    wire::candidate_result(id, &TrialOutcome::from(fit))
+}
+
+/// Runs a frame step from `start`; keeps the reached state, when asked to, for the steps that
+/// follow.
+fn step_here(
+    cache: &StepCache,
+    scene_id: &str,
+    scene: &LoadedScene,
+    step: &wire::StepInput,
+    start: &ClothState,
+    id: u64,
+) -> pb::CandidateResult {
+    let (key, mut evaluator) = cache.evaluator(scene_id, scene, &step.fabric, &step.pose);
+    let value = run_step(
+        &mut evaluator,
+        step.frame,
+        start,
+        &step.targets,
+        step.lookahead.as_deref(),
+        step.keep_state,
+    );
+    cache.put_back(key, evaluator);
+    let value = value.map(|v| {
+        let kept = v.reached.as_ref().map(|reached| {
+            let id = clothfit_proto::content_id(&pb::ClothState::from(reached));
+            cache.keep_state(id.clone(), Arc::new(reached.clone()));
+            id
+        });
+        (v, kept)
+    });
+    wire::step_result(id, value)
 }
 
 /// Serves `service` on `listener`, registered with `coordinator` (advertised as `advertise`)

@@ -28,6 +28,7 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
             max_evaluations: Some(args.evaluations),
             early_abandon: Some(false),
             deterministic: Some(args.deterministic),
+            frame_steps: Some(!args.whole_trials),
             ..Default::default()
         },
     )?;

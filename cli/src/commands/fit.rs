@@ -31,6 +31,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             early_abandon: Some(!args.no_early_abandon),
             warm_start: Some(!args.no_warm_start),
             deterministic: None,
+            frame_steps: Some(!args.whole_trials),
         },
     )?;
     let result = runtime()?.block_on(async {

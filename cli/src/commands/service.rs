@@ -91,6 +91,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             early_abandon: args.no_early_abandon.then_some(false),
             warm_start: None,
             deterministic: None,
+            frame_steps: Some(!args.whole_trials),
         },
     )?;
     runtime()?.block_on(async {

@@ -1,14 +1,16 @@
+use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_cloth::pipeline::{FrameEvaluator, Observations};
+use clothfit_cloth::pipeline::{FrameEvaluator, FrameScorer, Observations};
 use clothfit_cloth::scene::Scene;
 
-use crate::apps::{Apps, AppsConfig, EvalOutcome, InlineEvaluator, Problem, Variable};
+use crate::apps::{Apps, AppsConfig, EvalOutcome, Evaluator, Problem, Variable};
 
+use super::frame_step::{FrameStep, FrameStepper, LocalSteps, StartState};
 use super::InnerConfig;
 
 /// The outcome of one inner fit: the driven motion found frame by frame for one fabric.
@@ -30,10 +32,10 @@ pub struct InnerFit {
     pub failure: Option<String>,
 }
 
-/// Fits the driven points frame by frame for `fabric`: each frame is a pattern search over the
-/// driven positions (3 values per point) started from the previous frame's state, around the
-/// position its motion predicts. Stops early once the running total exceeds `abandon_above`,
-/// or when `cancel` is set.
+/// Fits the driven points frame by frame for `fabric`, on the calling thread: each frame is a
+/// pattern search over the driven positions (3 values per point) started from the previous
+/// frame's state, around the position its motion predicts. Stops early once the running
+/// total exceeds `abandon_above`, or when `cancel` is set.
 #[allow(clippy::too_many_arguments)]
 pub fn fit_frames(
     scene: &Scene,
@@ -45,20 +47,40 @@ pub fn fit_frames(
     abandon_above: Option<f64>,
     cancel: &AtomicBool,
 ) -> InnerFit {
-    let evaluator = Arc::new(Mutex::new(FrameEvaluator::new(
+    let steps = LocalSteps::new(scene, fabric, pose, observations);
+    futures::executor::block_on(fit_frames_with(
+        &steps,
         scene,
-        fabric,
+        observations,
         pose,
-        Arc::clone(observations),
-    )));
+        frames,
+        config,
+        abandon_above,
+        cancel,
+    ))
+}
+
+/// [`fit_frames`] with each frame's trials run by `steps` (for `pose` and the fabric it was
+/// made for), which may run them anywhere and several at once; the search folds them in a
+/// fixed order, so the fit is the same wherever they run.
+#[allow(clippy::too_many_arguments)]
+pub async fn fit_frames_with(
+    steps: &impl FrameStepper,
+    scene: &Scene,
+    observations: &Arc<Observations>,
+    pose: &Pose,
+    frames: u32,
+    config: &InnerConfig,
+    abandon_above: Option<f64>,
+    cancel: &AtomicBool,
+) -> InnerFit {
     let start = ClothState::at_rest(scene.grid.flat_positions(pose));
     let rest: Vec<Vec3> = scene
         .driven
         .iter()
         .map(|d| start.positions[d.index])
         .collect();
-    let first_error = lock(&evaluator)
-        .scorer()
+    let first_error = FrameScorer::shared(Arc::clone(observations))
         .fit_error(0, &start.positions)
         .unwrap_or(f64::INFINITY);
     let mut fit = InnerFit {
@@ -70,7 +92,7 @@ pub fn fit_frames(
         abandoned_at: None,
         failure: None,
     };
-    let mut state = Arc::new(start);
+    let mut state = StartState::new(start);
     for frame in 1..frames {
         if cancel.load(Ordering::Relaxed) {
             fit.abandoned_at = Some(frame);
@@ -79,26 +101,42 @@ pub fn fit_frames(
         let predicted = predict(&fit.driven, config.warm_start);
         let lookahead = frame + 1 < frames;
         let outcome = fit_one_frame(
+            steps,
             frame,
             &state,
             &predicted,
             &fit.driven,
             lookahead,
-            &evaluator,
             config,
-        );
+        )
+        .await;
         fit.evaluations += outcome.evaluations;
         let Some((targets, _search_value)) = outcome.best else {
             fit.failure = Some(format!("frame {frame}: {}", outcome.reason));
             fit.total_error = f64::INFINITY;
             return fit;
         };
-        // Re-run the winner to get its end state (the search keeps values, not states).
-        let mut ev = lock(&evaluator);
-        // The search's value may include the smoothness and look-ahead terms; the frame's
-        // error is the silhouette error alone.
-        let error = match ev.evaluate(frame, &state, &targets) {
-            Ok(e) => e,
+        // Re-run the winner to get its end state (the search keeps values, not states). The
+        // search's value may include the smoothness and look-ahead terms; the frame's error
+        // is the silhouette error alone.
+        let rerun = steps
+            .step(FrameStep {
+                frame,
+                start: Arc::clone(&state),
+                targets: targets.clone(),
+                lookahead: None,
+                keep_state: true,
+            })
+            .await;
+        let (error, reached) = match rerun {
+            Ok(v) => match v.reached {
+                Some(reached) => (v.error, reached),
+                None => {
+                    fit.failure = Some(format!("frame {frame}: the step sent no state back"));
+                    fit.total_error = f64::INFINITY;
+                    return fit;
+                }
+            },
             Err(e) => {
                 fit.failure = Some(format!("frame {frame}: {e}"));
                 fit.total_error = f64::INFINITY;
@@ -106,12 +144,11 @@ pub fn fit_frames(
             }
         };
         fit.evaluations += 1;
-        state = Arc::new(ev.state().clone());
-        drop(ev);
+        fit.positions.push(reached.positions.clone());
+        state = StartState::new(reached);
         fit.total_error += error;
         fit.frame_errors.push(error);
         fit.driven.push(targets);
-        fit.positions.push(state.positions.clone());
         if abandon_above.is_some_and(|bound| fit.total_error > bound) && frame + 1 < frames {
             fit.abandoned_at = Some(frame);
             return fit;
@@ -148,13 +185,13 @@ struct FrameOutcome {
     reason: String,
 }
 
-fn fit_one_frame(
+async fn fit_one_frame(
+    steps: &impl FrameStepper,
     frame: u32,
-    state: &Arc<ClothState>,
+    state: &Arc<StartState>,
     predicted: &[Vec3],
     history: &[Vec<Vec3>],
     lookahead: bool,
-    evaluator: &Arc<Mutex<FrameEvaluator>>,
     config: &InnerConfig,
 ) -> FrameOutcome {
     let range = 2.0 * config.radius;
@@ -173,15 +210,10 @@ fn fit_one_frame(
             Variable::linear(lower, upper).with_start(centre.clamp(lower, upper))
         })
         .collect();
-    let problem = match Problem::new(variables) {
-        Ok(p) => p,
-        Err(e) => {
-            return FrameOutcome {
-                best: None,
-                evaluations: 0,
-                reason: e.to_string(),
-            }
-        }
+    let failed = |reason: String| FrameOutcome {
+        best: None,
+        evaluations: 0,
+        reason,
     };
     let apps = AppsConfig {
         initial_step: config.initial_step / range,
@@ -190,62 +222,90 @@ fn fit_one_frame(
         deterministic: true,
         ..AppsConfig::default()
     };
-    let last = history.last().cloned().unwrap_or_default();
-    let before = history.len().checked_sub(2).map(|k| history[k].clone());
-    let (smoothness, lookahead_weight) = (
-        config.smoothness,
-        if lookahead { config.lookahead } else { 0.0 },
-    );
-    let objective = {
-        let evaluator = Arc::clone(evaluator);
-        let state = Arc::clone(state);
-        InlineEvaluator::new(move |x: &[f64]| {
-            let targets = to_points(x);
-            let mut ev = lock(&evaluator);
-            let mut value = match ev.evaluate(frame, &state, &targets) {
-                Ok(err) => err,
-                Err(e) => return EvalOutcome::failed(e.to_string()),
-            };
-            if let Some(before) = before.as_ref().filter(|_| smoothness > 0.0) {
-                // Penalise acceleration: the hand moving the cloth moves smoothly, while a
-                // per-frame search left alone jitters to fit each frame's noise.
-                let acc: f64 = targets
-                    .iter()
-                    .zip(&last)
-                    .zip(before)
-                    .map(|((p, q), r)| (p - 2.0 * q + r).norm_squared())
-                    .sum();
-                value += smoothness * acc;
-            }
-            if lookahead_weight > 0.0 {
-                // Score the momentum too: carry on at this frame's velocity for one more frame.
-                let next: Vec<Vec3> = targets
-                    .iter()
-                    .zip(&last)
-                    .map(|(p, q)| p + (p - q))
-                    .collect();
-                let reached = ev.state().clone();
-                match ev.evaluate(frame + 1, &reached, &next) {
-                    Ok(err) => value += lookahead_weight * err,
-                    Err(e) => return EvalOutcome::failed(e.to_string()),
-                }
-            }
-            EvalOutcome::Value(value)
-        })
+    let search = match Problem::new(variables).and_then(|p| Apps::new(p, apps)) {
+        Ok(s) => s,
+        Err(e) => return failed(e.to_string()),
     };
-    let result = Apps::new(problem, apps)
-        .and_then(|mut search| futures::executor::block_on(search.run(&objective)));
-    match result {
+    let objective = FrameObjective {
+        steps,
+        frame,
+        start: state,
+        last: history.last().cloned().unwrap_or_default(),
+        before: history.len().checked_sub(2).map(|k| history[k].clone()),
+        smoothness: config.smoothness,
+        lookahead: if lookahead { config.lookahead } else { 0.0 },
+    };
+    let mut search = search;
+    match search.run(&objective).await {
         Ok(r) => FrameOutcome {
             best: Some((to_points(&r.best_x), r.best_value)),
             evaluations: r.evaluations,
             reason: String::new(),
         },
-        Err(e) => FrameOutcome {
-            best: None,
-            evaluations: 0,
-            reason: e.to_string(),
-        },
+        Err(e) => failed(e.to_string()),
+    }
+}
+
+/// One frame's search objective: the silhouette error of the driven points at `x`, plus the
+/// smoothness and look-ahead terms.
+struct FrameObjective<'a, S> {
+    steps: &'a S,
+    frame: u32,
+    start: &'a Arc<StartState>,
+    /// The driven points one and two frames back.
+    last: Vec<Vec3>,
+    before: Option<Vec<Vec3>>,
+    smoothness: f64,
+    lookahead: f64,
+}
+
+impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
+    fn evaluate(&self, x: &[f64]) -> impl Future<Output = EvalOutcome> + Send {
+        let targets = to_points(x);
+        // Penalise acceleration: the hand moving the cloth moves smoothly, while a per-frame
+        // search left alone jitters to fit each frame's noise.
+        let acceleration = self
+            .before
+            .as_ref()
+            .filter(|_| self.smoothness > 0.0)
+            .map(|before| {
+                targets
+                    .iter()
+                    .zip(&self.last)
+                    .zip(before)
+                    .map(|((p, q), r)| (p - 2.0 * q + r).norm_squared())
+                    .sum::<f64>()
+            });
+        // Score the momentum too: carry on at this frame's velocity for one more frame.
+        let next = (self.lookahead > 0.0).then(|| {
+            targets
+                .iter()
+                .zip(&self.last)
+                .map(|(p, q)| p + (p - q))
+                .collect()
+        });
+        let step = self.steps.step(FrameStep {
+            frame: self.frame,
+            start: Arc::clone(self.start),
+            targets,
+            lookahead: next,
+            keep_state: false,
+        });
+        let (smoothness, lookahead) = (self.smoothness, self.lookahead);
+        async move {
+            let value = match step.await {
+                Ok(v) => v,
+                Err(reason) => return EvalOutcome::failed(reason),
+            };
+            let mut total = value.error;
+            if let Some(acc) = acceleration {
+                total += smoothness * acc;
+            }
+            if let Some(next_error) = value.lookahead_error {
+                total += lookahead * next_error;
+            }
+            EvalOutcome::Value(total)
+        }
     }
 }
 
@@ -266,10 +326,4 @@ fn to_points(x: &[f64]) -> Vec<Vec3> {
     x.chunks_exact(3)
         .map(|c| Vec3::new(c[0], c[1], c[2]))
         .collect()
-}
-
-/// Locks a mutex that no panic can poison in practice (evaluations catch their own errors);
-/// if one did, the data is still a valid evaluator.
-fn lock(m: &Mutex<FrameEvaluator>) -> std::sync::MutexGuard<'_, FrameEvaluator> {
-    m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }

@@ -3,13 +3,15 @@
 //! annealing that finds the cloth's first pose.
 
 mod fit_config;
+mod frame_step;
 mod inner_fit;
 mod pose_estimate;
 mod trial;
 mod two_layer;
 
 pub use fit_config::{FitConfig, InnerConfig};
-pub use inner_fit::{fit_frames, replay, InnerFit};
+pub use frame_step::{run_step, FrameStep, FrameStepper, LocalSteps, StartState, StepValue};
+pub use inner_fit::{fit_frames, fit_frames_with, replay, InnerFit};
 pub use pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 pub use trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
 pub use two_layer::{fabric_at, fit, fit_local, FitError, FitOutcome};

@@ -8,6 +8,7 @@ use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
+use lru::LruCache;
 use tokio::sync::{oneshot, OwnedSemaphorePermit, Semaphore};
 use tokio::task::AbortHandle;
 use tonic::Code;
@@ -67,8 +68,14 @@ struct WorkerEntry {
     threads: usize,
     running: HashMap<u64, (Ticket, AbortHandle)>,
     loaded: HashSet<String>,
+    /// Ids of the frame-step start states the worker holds, as far as the pool knows: steps
+    /// from them go without the state. A worker that evicted one says so and gets it again.
+    states: LruCache<String, ()>,
     last_seen: Instant,
 }
+
+/// Start-state ids remembered per worker.
+const STATES_PER_WORKER: usize = 4096;
 
 /// Totals over every candidate a worker answered, for overhead accounting.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -204,6 +211,10 @@ impl Dispatcher {
                 threads: threads.max(1),
                 running: HashMap::new(),
                 loaded: HashSet::new(),
+                states: LruCache::new(
+                    std::num::NonZeroUsize::new(STATES_PER_WORKER)
+                        .unwrap_or(std::num::NonZeroUsize::MIN),
+                ),
                 last_seen: Instant::now(),
             },
         );
@@ -362,6 +373,7 @@ impl Dispatcher {
             let load = (!worker.loaded.contains(&scene_id))
                 .then(|| (self.scenes)(&scene_id))
                 .flatten();
+            let request = without_held_states(&ticket.request, &mut worker.states);
             let span =
                 info_span!("evaluate", job = %ticket.job, worker = %worker_id, ticket = ticket.id);
             let task = tokio::spawn(
@@ -371,7 +383,7 @@ impl Dispatcher {
                         ticket.job.clone(),
                         ticket.id,
                         worker.client.clone(),
-                        Arc::clone(&ticket.request),
+                        request,
                         load,
                     )
                     .instrument(span),
@@ -443,6 +455,7 @@ impl Dispatcher {
         match outcome {
             Ok(response) => match response.results.as_slice() {
                 [result] if result.id == expected => {
+                    remember_states(&mut entry.states, &request, result);
                     state.metrics.count(Outcome::of(result));
                     state.metrics.round_trip(sent.elapsed());
                     state.stats.answered += 1;
@@ -458,9 +471,17 @@ impl Dispatcher {
                 }
             },
             Err(status) if status.code() == Code::FailedPrecondition => {
-                // The worker lost the scene (restarted or evicted it): load it again.
-                debug!(worker = %worker, "scene not loaded on the worker; reloading");
-                entry.loaded.remove(&request.scene_id);
+                // The worker lost the scene or a step's start state (restarted or evicted
+                // it): send it again.
+                if status.message().contains("state_id") {
+                    debug!(worker = %worker, "start state not held by the worker; resending");
+                    for step in request.candidates.iter().filter_map(|c| c.step.as_ref()) {
+                        entry.states.pop(&step.state_id);
+                    }
+                } else {
+                    debug!(worker = %worker, "scene not loaded on the worker; reloading");
+                    entry.loaded.remove(&request.scene_id);
+                }
                 requeue(&mut state, ticket);
             }
             Err(status) => {
@@ -469,6 +490,47 @@ impl Dispatcher {
             }
         }
         self.pump(&mut state);
+    }
+}
+
+/// `request` as sent to a worker holding `held`: frame steps from a state it holds go
+/// without it.
+fn without_held_states(
+    request: &Arc<pb::EvaluateRequest>,
+    held: &mut LruCache<String, ()>,
+) -> Arc<pb::EvaluateRequest> {
+    let strip = |c: &pb::Candidate| {
+        c.step
+            .as_ref()
+            .is_some_and(|s| s.state.is_some() && held.contains(&s.state_id))
+    };
+    if !request.candidates.iter().any(strip) {
+        return Arc::clone(request);
+    }
+    let mut lean = (**request).clone();
+    for step in lean.candidates.iter_mut().filter_map(|c| c.step.as_mut()) {
+        if held.contains(&step.state_id) {
+            held.promote(&step.state_id);
+            step.state = None;
+        }
+    }
+    Arc::new(lean)
+}
+
+/// Notes the states a worker holds after answering `request`: those it was sent, and the one
+/// it kept.
+fn remember_states(
+    held: &mut LruCache<String, ()>,
+    request: &pb::EvaluateRequest,
+    result: &pb::CandidateResult,
+) {
+    for step in request.candidates.iter().filter_map(|c| c.step.as_ref()) {
+        if step.state.is_some() {
+            held.put(step.state_id.clone(), ());
+        }
+    }
+    if let Some(kept) = result.step.as_ref().filter(|s| !s.state_id.is_empty()) {
+        held.put(kept.state_id.clone(), ());
     }
 }
 

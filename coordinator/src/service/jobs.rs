@@ -9,6 +9,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use clothfit_cloth::io::load_scene_from;
+use clothfit_cloth::pipeline::Observations;
 use clothfit_cloth::scene::{SceneData, SceneError};
 use clothfit_proto::{self as pb, bundle_files, frames_of, required, scene_id, ConversionError};
 use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
@@ -19,7 +20,7 @@ use crate::fit::{fabric_at, fit, FitConfig, FitOutcome};
 
 use super::dispatch::Dispatcher;
 use super::limits::{JobSlots, Limits};
-use super::remote_trials::RemoteTrials;
+use super::remote_trials::{FrameSteps, RemoteTrials};
 use super::store::{Store, StoreError};
 use super::wire;
 
@@ -264,6 +265,11 @@ impl Jobs {
             job: base.id.clone(),
             scene_id: stored.scene_id.clone(),
             inner: wire::inner_settings(&config.inner),
+            frame_steps: options.frame_steps.unwrap_or(true).then(|| FrameSteps {
+                scene: Arc::new(data.scene.clone()),
+                observations: Arc::new(Observations::new(&data)),
+                inner: config.inner.clone(),
+            }),
             driven_points: data.scene.driven.len(),
             cancel: Arc::clone(&cancel),
             room: Arc::new(Semaphore::new(self.limits.max_queued.max(1))),

@@ -1,10 +1,12 @@
 //! The fit's types on the wire: trials, their outcomes and the inner settings.
 
+use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_proto::{self as pb, finite, frames_of, required, ConversionError};
+use clothfit_cloth::scene::Scene;
+use clothfit_proto::{self as pb, content_id, finite, frames_of, required, ConversionError};
 
-use crate::fit::{InnerConfig, Trial, TrialOutcome};
+use crate::fit::{FrameStep, InnerConfig, StepValue, Trial, TrialOutcome};
 
 pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
     pb::InnerSettings {
@@ -61,6 +63,7 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
         pose: Some(pb::Pose::from(&t.pose)),
         frames: t.frames,
         abandon_above: t.abandon_above,
+        step: None,
     }
 }
 
@@ -105,6 +108,7 @@ pub fn candidate_result(id: u64, o: &TrialOutcome) -> pb::CandidateResult {
         abandoned_at: o.abandoned_at.unwrap_or(0),
         failure: o.failure.clone().unwrap_or_default(),
         seconds: 0.0,
+        step: None,
     }
 }
 
@@ -190,6 +194,214 @@ pub fn trial_key(t: &Trial) -> String {
             .map_or("none".into(), |b| format!("{:016x}", b.to_bits()))
     ));
     key
+}
+
+/// A frame step of the inner fit of `fabric` from `pose` as a candidate, its start state
+/// inline (the pool leaves it out for a worker that holds it).
+pub fn step_candidate(
+    id: u64,
+    fabric: &pb::Fabric,
+    pose: &pb::Pose,
+    step: &FrameStep,
+) -> pb::Candidate {
+    let state = pb::ClothState::from(&step.start.state);
+    let state_id = step.start.id.get_or_init(|| content_id(&state)).clone();
+    pb::Candidate {
+        id,
+        fabric: Some(*fabric),
+        pose: Some(*pose),
+        frames: step.frame + 1,
+        abandon_above: None,
+        step: Some(pb::FrameStep {
+            frame: step.frame,
+            state_id,
+            state: Some(state),
+            targets: vec3s(&step.targets),
+            lookahead: step.lookahead.as_deref().map(vec3s).unwrap_or_default(),
+            keep_state: step.keep_state,
+        }),
+    }
+}
+
+/// A frame step as a worker receives it, checked against its scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepInput {
+    pub fabric: Fabric,
+    pub pose: Pose,
+    pub frame: u32,
+    pub state_id: String,
+    /// The start state when it came inline (its id checked).
+    pub state: Option<ClothState>,
+    pub targets: Vec<Vec3>,
+    pub lookahead: Option<Vec<Vec3>>,
+    pub keep_state: bool,
+}
+
+/// The frame step a candidate carries, checked against `scene`.
+pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, ConversionError> {
+    let fabric =
+        Fabric::try_from(required(&c.fabric, "fabric")?).map_err(|e| e.within("fabric"))?;
+    let pose = Pose::try_from(required(&c.pose, "pose")?).map_err(|e| e.within("pose"))?;
+    let step = required(&c.step, "step")?;
+    let within = |e: ConversionError| e.within("step");
+    let last = if step.lookahead.is_empty() {
+        scene.frames
+    } else {
+        scene.frames - 1
+    };
+    if step.frame == 0 || step.frame >= last {
+        return Err(within(ConversionError::new(
+            "frame",
+            format!(
+                "must be in 1..{last} (the scene has {} frames{}), got {}",
+                scene.frames,
+                if step.lookahead.is_empty() {
+                    ""
+                } else {
+                    " and a look-ahead needs the next"
+                },
+                step.frame
+            ),
+        )));
+    }
+    let driven = scene.driven.len();
+    let points = |values: &[pb::Vec3], field: &str| {
+        if values.len() != driven {
+            return Err(ConversionError::new(
+                field,
+                format!(
+                    "has {} points, the scene has {driven} driven points",
+                    values.len()
+                ),
+            ));
+        }
+        values
+            .iter()
+            .enumerate()
+            .map(|(k, v)| Vec3::try_from(v).map_err(|e| e.within(&format!("{field}[{k}]"))))
+            .collect::<Result<Vec<_>, _>>()
+    };
+    let targets = points(&step.targets, "targets").map_err(within)?;
+    let lookahead = if step.lookahead.is_empty() {
+        None
+    } else {
+        Some(points(&step.lookahead, "lookahead").map_err(within)?)
+    };
+    if step.state_id.is_empty() {
+        return Err(within(ConversionError::new("state_id", "is empty")));
+    }
+    let state = match &step.state {
+        Some(wire) => {
+            let state = wire
+                .to_core(scene.grid.len())
+                .map_err(|e| within(e.within("state")))?;
+            if content_id(wire) != step.state_id {
+                return Err(within(ConversionError::new(
+                    "state",
+                    "does not hash to state_id",
+                )));
+            }
+            Some(state)
+        }
+        None => None,
+    };
+    Ok(StepInput {
+        fabric,
+        pose,
+        frame: step.frame,
+        state_id: step.state_id.clone(),
+        state,
+        targets,
+        lookahead,
+        keep_state: step.keep_state,
+    })
+}
+
+/// A step's value as the worker's answer; a step that could not be simulated is a FAILED
+/// result with the reason. A kept state travels with its id.
+pub fn step_result(
+    id: u64,
+    value: Result<(StepValue, Option<String>), String>,
+) -> pb::CandidateResult {
+    let mut result = pb::CandidateResult {
+        id,
+        simulations: 1,
+        ..pb::CandidateResult::default()
+    };
+    match value {
+        Ok((value, state_id)) => {
+            result.status = pb::CandidateStatus::Complete as i32;
+            result.total_error = value.error;
+            result.simulations += u64::from(value.lookahead_error.is_some());
+            result.step = Some(pb::FrameStepResult {
+                error: value.error,
+                lookahead_error: value.lookahead_error,
+                state: value.reached.as_ref().map(pb::ClothState::from),
+                state_id: state_id.unwrap_or_default(),
+            });
+        }
+        Err(reason) => {
+            result.status = pb::CandidateStatus::Failed as i32;
+            result.total_error = f64::INFINITY;
+            result.failure = reason;
+        }
+    }
+    result
+}
+
+/// A worker's answer to a frame step, checked: `Ok(Err(reason))` is a step the worker could
+/// not simulate, `Err` an answer that could not have come from the step.
+pub fn step_value(
+    r: &pb::CandidateResult,
+    particles: usize,
+    keep_state: bool,
+) -> Result<Result<StepValue, String>, ConversionError> {
+    let status = pb::CandidateStatus::try_from(r.status)
+        .map_err(|_| ConversionError::new("status", format!("unknown value {}", r.status)))?;
+    match status {
+        pb::CandidateStatus::Failed => {
+            return Ok(Err(if r.failure.is_empty() {
+                "the worker gave no reason".to_string()
+            } else {
+                r.failure.clone()
+            }))
+        }
+        pb::CandidateStatus::Complete => {}
+        other => {
+            return Err(ConversionError::new(
+                "status",
+                format!("{} is not an answer to a step", other.as_str_name()),
+            ))
+        }
+    }
+    let step = required(&r.step, "step")?;
+    let not_nan = |v: f64, field: &str| {
+        if v.is_nan() {
+            Err(ConversionError::new(field, "is NaN").within("step"))
+        } else {
+            Ok(v)
+        }
+    };
+    let error = not_nan(step.error, "error")?;
+    let lookahead_error = step
+        .lookahead_error
+        .map(|e| not_nan(e, "lookahead_error"))
+        .transpose()?;
+    let reached = if keep_state {
+        let state = required(&step.state, "state").map_err(|e| e.within("step"))?;
+        Some(
+            state
+                .to_core(particles)
+                .map_err(|e| e.within("step.state"))?,
+        )
+    } else {
+        None
+    };
+    Ok(Ok(StepValue {
+        error,
+        lookahead_error,
+        reached,
+    }))
 }
 
 pub fn vec3s(points: &[Vec3]) -> Vec<pb::Vec3> {
