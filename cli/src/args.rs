@@ -204,7 +204,7 @@ pub struct BenchServiceArgs {
     /// Frames of the clip.
     #[arg(long, default_value_t = 10)]
     pub frames: u32,
-    /// Fabric candidates per run (each a whole inner fit, none abandoned).
+    /// Fabric candidates per run (each fitted through every frame, none abandoned).
     #[arg(long, default_value_t = 16)]
     pub evaluations: u32,
     /// Run the outer search in deterministic waves (as jobs do by default) instead of fully

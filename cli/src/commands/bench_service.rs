@@ -86,10 +86,9 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
         }
     }
     if let Some((rtt, one_frame_s)) = probe {
-        // What sending every one-frame evaluation of the inner layer as its own call would add.
         println!(
             "Worker RPC round trip (loopback, median of {PROBES}): {:.0} µs; one-frame evaluation: \
-             {:.2} ms on average, so a call per one-frame evaluation would add {:.1} %",
+             {:.2} ms on average ({:.1} % of it)",
             rtt.as_secs_f64() * 1e6,
             one_frame_s * 1e3,
             100.0 * rtt.as_secs_f64() / one_frame_s.max(f64::MIN_POSITIVE)

@@ -374,8 +374,15 @@ impl Dispatcher {
                 .then(|| (self.scenes)(&scene_id))
                 .flatten();
             let request = without_held_states(&ticket.request, &mut worker.states);
-            let span =
-                info_span!("evaluate", job = %ticket.job, worker = %worker_id, ticket = ticket.id);
+            // A root span: pump runs inside the span of the call that just finished, and a
+            // child of it would chain every call's span to the one before, without end.
+            let span = info_span!(
+                parent: None,
+                "evaluate",
+                job = %ticket.job,
+                worker = %worker_id,
+                ticket = ticket.id
+            );
             let task = tokio::spawn(
                 self.clone()
                     .run_ticket(
@@ -682,6 +689,42 @@ mod tests {
         // Without a slot, candidates queue unbounded, as before.
         let _free = pool.submit("b", request());
         assert_eq!(pool.queued(), 3);
+    }
+
+    /// Records whether each call's span is a root.
+    struct CallSpans(Arc<Mutex<Vec<bool>>>);
+
+    impl<S: tracing::Subscriber> tracing_subscriber::Layer<S> for CallSpans {
+        fn on_new_span(
+            &self,
+            attrs: &tracing::span::Attributes<'_>,
+            _: &tracing::span::Id,
+            _: tracing_subscriber::layer::Context<'_, S>,
+        ) {
+            if attrs.metadata().name() == "evaluate" {
+                self.0
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .push(attrs.is_root());
+            }
+        }
+    }
+
+    #[tokio::test]
+    async fn a_call_span_is_a_root_not_a_child_of_the_span_it_was_started_in() {
+        use tracing_subscriber::layer::SubscriberExt;
+        // Calls are started from the end of the call before; chained spans closed one inside
+        // the other overflowed the stack after some ten thousand calls.
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let subscriber = tracing_subscriber::registry().with(CallSpans(Arc::clone(&seen)));
+        let _default = tracing::subscriber::set_default(subscriber);
+        let none: SceneLookup = Arc::new(|_: &str| None);
+        let pool = Dispatcher::new(DispatchConfig::default(), none);
+        pool.register("http://127.0.0.1:9", "nowhere", 1)
+            .expect("registers");
+        let _submission = tracing::info_span!("the call before")
+            .in_scope(|| pool.submit("a", pb::EvaluateRequest::default()));
+        assert_eq!(*seen.lock().unwrap_or_else(|p| p.into_inner()), [true]);
     }
 
     #[test]
