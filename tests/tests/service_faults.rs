@@ -169,13 +169,26 @@ fn cluster(
     timeout_ms: u64,
     deadline_s: f64,
 ) -> (u16, Process, Vec<Process>) {
+    cluster_with(dir, workers, &[], timeout_ms, deadline_s)
+}
+
+/// [`cluster`] with `worker_flags` added to every worker's.
+fn cluster_with(
+    dir: &Path,
+    workers: usize,
+    worker_flags: &[&str],
+    timeout_ms: u64,
+    deadline_s: f64,
+) -> (u16, Process, Vec<Process>) {
     let port = free_port();
+    let mut worker_command = worker_args(port);
+    worker_command.extend(worker_flags.iter().map(|f| f.to_string()));
     let coordinator = start(
         &coordinator_args(port, &dir.join("data"), timeout_ms, deadline_s),
         dir.join("coordinator.log"),
     );
     let workers = (0..workers)
-        .map(|k| start(&worker_args(port), dir.join(format!("worker-{k}.log"))))
+        .map(|k| start(&worker_command, dir.join(format!("worker-{k}.log"))))
         .collect();
     (port, coordinator, workers)
 }
@@ -224,23 +237,15 @@ fn whole_trials_on_the_workers_give_the_same_result_as_frame_steps() {
 fn workers_that_keep_almost_no_start_states_are_sent_them_again() {
     let _serial = serial();
     let dir = tempfile::tempdir().expect("temp dir");
-    let port = free_port();
-    let _coordinator = start(
-        &coordinator_args(
-            port,
-            &dir.path().join("data"),
-            NORMAL_TIMEOUT_MS,
-            NORMAL_DEADLINE_S,
-        ),
-        dir.path().join("coordinator.log"),
-    );
     // With no room, a worker keeps only its latest state: most steps find theirs evicted,
     // answer FAILED_PRECONDITION, and must be sent again with the state.
-    let mut args = worker_args(port);
-    args.extend(["--max-cache-mib".to_string(), "0".to_string()]);
-    let _workers: Vec<Process> = (0..2)
-        .map(|k| start(&args, dir.path().join(format!("worker-{k}.log"))))
-        .collect();
+    let (port, _coordinator, _workers) = cluster_with(
+        dir.path(),
+        2,
+        &["--max-cache-mib", "0"],
+        NORMAL_TIMEOUT_MS,
+        NORMAL_DEADLINE_S,
+    );
     runtime().block_on(async {
         let id = submit(port).await;
         assert_same_fit(&finished_result(port, &id).await, reference());
