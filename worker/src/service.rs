@@ -262,11 +262,13 @@ fn step_here(
         step.keep_state,
     );
     cache.put_back(key, evaluator);
-    let value = value.map(|v| {
-        let kept = v.reached.as_ref().map(|reached| {
-            let id = clothfit_proto::content_id(&pb::ClothState::from(reached));
-            cache.keep_state(id.clone(), Arc::new(reached.clone()));
-            id
+    // The kept state's wire form gives its id and its answer, made once.
+    let value = value.map(|mut v| {
+        let kept = v.reached.take().map(|reached| {
+            let wire = pb::ClothState::from(&reached);
+            let id = clothfit_proto::content_id(&wire);
+            cache.keep_state(id.clone(), Arc::new(reached));
+            (id, wire)
         });
         (v, kept)
     });

@@ -118,17 +118,11 @@ pub fn trial_outcome(
     r: &pb::CandidateResult,
     driven_points: usize,
 ) -> Result<TrialOutcome, ConversionError> {
-    let status = pb::CandidateStatus::try_from(r.status)
-        .map_err(|_| ConversionError::new("status", format!("unknown value {}", r.status)))?;
+    let status = status_of(r)?;
     if status == pb::CandidateStatus::Failed {
-        let reason = if r.failure.is_empty() {
-            "the worker gave no reason".to_string()
-        } else {
-            r.failure.clone()
-        };
         return Ok(TrialOutcome {
             evaluations: r.simulations,
-            ..TrialOutcome::failed(reason)
+            ..TrialOutcome::failed(failure_reason(r))
         });
     }
     if status == pb::CandidateStatus::Unspecified {
@@ -165,6 +159,21 @@ pub fn trial_outcome(
         abandoned_at: (status == pb::CandidateStatus::Abandoned).then_some(r.abandoned_at),
         failure: None,
     })
+}
+
+/// A result's status, or an error when it is not one the API knows.
+fn status_of(r: &pb::CandidateResult) -> Result<pb::CandidateStatus, ConversionError> {
+    pb::CandidateStatus::try_from(r.status)
+        .map_err(|_| ConversionError::new("status", format!("unknown value {}", r.status)))
+}
+
+/// Why a worker says a candidate failed.
+fn failure_reason(r: &pb::CandidateResult) -> String {
+    if r.failure.is_empty() {
+        "the worker gave no reason".to_string()
+    } else {
+        r.failure.clone()
+    }
 }
 
 /// The fixed key of a trial in a job's checkpoint: every bit of what it depends on.
@@ -318,10 +327,11 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
 }
 
 /// A step's value as the worker's answer; a step that could not be simulated is a FAILED
-/// result with the reason. A kept state travels with its id.
+/// result with the reason. A kept state travels in its wire form, with its id (`value`'s
+/// `reached` is not read).
 pub fn step_result(
     id: u64,
-    value: Result<(StepValue, Option<String>), String>,
+    value: Result<(StepValue, Option<(String, pb::ClothState)>), String>,
 ) -> pb::CandidateResult {
     let mut result = pb::CandidateResult {
         id,
@@ -329,15 +339,16 @@ pub fn step_result(
         ..pb::CandidateResult::default()
     };
     match value {
-        Ok((value, state_id)) => {
+        Ok((value, kept)) => {
             result.status = pb::CandidateStatus::Complete as i32;
             result.total_error = value.error;
             result.simulations += u64::from(value.lookahead_error.is_some());
+            let (state_id, state) = kept.map_or((String::new(), None), |(id, s)| (id, Some(s)));
             result.step = Some(pb::FrameStepResult {
                 error: value.error,
                 lookahead_error: value.lookahead_error,
-                state: value.reached.as_ref().map(pb::ClothState::from),
-                state_id: state_id.unwrap_or_default(),
+                state,
+                state_id,
             });
         }
         Err(reason) => {
@@ -356,16 +367,8 @@ pub fn step_value(
     particles: usize,
     keep_state: bool,
 ) -> Result<Result<StepValue, String>, ConversionError> {
-    let status = pb::CandidateStatus::try_from(r.status)
-        .map_err(|_| ConversionError::new("status", format!("unknown value {}", r.status)))?;
-    match status {
-        pb::CandidateStatus::Failed => {
-            return Ok(Err(if r.failure.is_empty() {
-                "the worker gave no reason".to_string()
-            } else {
-                r.failure.clone()
-            }))
-        }
+    match status_of(r)? {
+        pb::CandidateStatus::Failed => return Ok(Err(failure_reason(r))),
         pb::CandidateStatus::Complete => {}
         other => {
             return Err(ConversionError::new(
