@@ -75,9 +75,11 @@ pub fn line_plot(
     for &(x, y) in all.filter(|(x, y)| x.is_finite() && y.is_finite()) {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
-    // An empty or single-valued axis still needs a range to draw.
+    // An empty or single-valued axis still needs a finite range to draw (plotters loops
+    // forever placing ticks on an infinite one).
     if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
-        (x0, x1) = (0.0, x0.max(0.0) + 1.0);
+        let start = if x0.is_finite() { x0.min(0.0) } else { 0.0 };
+        (x0, x1) = (start, x0.min(x1).max(0.0) + 1.0);
     }
     if y0.partial_cmp(&y1) != Some(std::cmp::Ordering::Less) {
         y1 = y0 + 1.0;
@@ -148,4 +150,33 @@ pub fn error_per_frame(dir: &Path, result: &RunResult) -> Result<()> {
         "XOR / observed area",
         &series,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn drawn(series: &[Series]) -> bool {
+        let dir = std::env::temp_dir().join(format!("clothfit-plot-{}", std::process::id()));
+        let path = dir.join(format!("{}.png", series.len()));
+        line_plot(&path, "t", "x", "y", series).unwrap();
+        let ok = std::fs::metadata(&path).is_ok_and(|m| m.len() > 0);
+        let _ = std::fs::remove_dir_all(&dir);
+        ok
+    }
+
+    #[test]
+    fn plots_with_no_points_or_one_point_are_drawn() {
+        assert!(drawn(&[]));
+        let one = |x: f64| Series {
+            name: "a".into(),
+            points: vec![(x, 2.0)],
+        };
+        assert!(drawn(&[one(5.0)]));
+        assert!(drawn(&[one(-3.0), one(-3.0)]));
+        assert!(drawn(&[Series {
+            name: "nan".into(),
+            points: vec![(f64::NAN, f64::INFINITY)],
+        }]));
+    }
 }
