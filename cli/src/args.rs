@@ -172,6 +172,31 @@ pub enum BenchCommand {
     /// Fit a tracked scene with attraction springs of each law over a range of stiffnesses,
     /// for each tracking method, against the same fit without them.
     Attractors(BenchAttractorsArgs),
+    /// Perturb the lift-corner scene's driven motion by a few millimetres and measure how far
+    /// the cloth strays, for each number of substeps.
+    Sensitivity(BenchSensitivityArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchSensitivityArgs {
+    /// Particles along each side of the cloth.
+    #[arg(long, default_value_t = 20)]
+    pub resolution: usize,
+    /// Frames of the clip (25 fps; the motion spans the whole clip).
+    #[arg(long, default_value_t = 100)]
+    pub frames: u32,
+    /// Substeps per frame to measure.
+    #[arg(long, value_delimiter = ',', default_values_t = [4, 8])]
+    pub substeps: Vec<u32>,
+    /// Standard deviations of the corner's noise, mm.
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0, 2.0, 5.0])]
+    pub noise_mm: Vec<f64>,
+    /// Noise draws per setting.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub seeds: u32,
+    /// Also write every run as CSV here.
+    #[arg(long)]
+    pub csv: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -284,6 +309,10 @@ pub struct SynthArgs {
     /// Seed of the corner path's variation.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Implicit-Euler substeps per frame, for the truth and in the written scene.toml
+    /// (default: the simulator's 4). See `clothfit bench sensitivity` for what more buy.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub substeps: Option<u32>,
     /// Image size as WIDTH,HEIGHT.
     #[arg(long, default_value = "640,480", value_parser = parse_size)]
     pub size: (u32, u32),

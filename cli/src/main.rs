@@ -32,6 +32,7 @@ fn main() -> ExitCode {
         Command::Bench(BenchCommand::Service(a)) => commands::bench_service::run(a),
         Command::Bench(BenchCommand::Load(a)) => commands::bench_load::run(a),
         Command::Bench(BenchCommand::Attractors(a)) => commands::bench_attractors::run(a),
+        Command::Bench(BenchCommand::Sensitivity(a)) => commands::bench_sensitivity::run(a),
         Command::Coordinator(a) => clothfit_coordinator::cli::run(a),
         Command::Worker(a) => clothfit_worker::cli::run(a.clone()),
         Command::Submit(a) => commands::service::submit(a),

@@ -76,3 +76,37 @@ fn no_images_writes_none() {
         "images/ written despite --no-images"
     );
 }
+
+#[test]
+fn substeps_set_the_truth_and_the_written_scene_alike() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("scene");
+    let p = out.to_str().unwrap();
+    clothfit(&[
+        "synth",
+        "--out",
+        p,
+        "--resolution",
+        "6",
+        "--frames",
+        "30",
+        "--size",
+        "160,120",
+        "--no-images",
+        "--substeps",
+        "8",
+    ])
+    .success();
+    let toml = std::fs::read_to_string(out.join("scene.toml")).unwrap();
+    assert!(toml.contains("substeps = 8"), "{toml}");
+    // The scene as written repeats the truth's masks exactly, so both used 8 substeps.
+    let result = tmp.path().join("replay");
+    clothfit_tests::simulate_truth(p, &result).success();
+    let result = clothfit_tests::read_result(&result);
+    for frame in result["frames"].as_array().unwrap() {
+        for (camera, score) in frame["cameras"].as_object().unwrap() {
+            assert_eq!(score["iou"].as_f64(), Some(1.0), "{camera}: {frame}");
+        }
+    }
+    clothfit(&["synth", "--out", p, "--substeps", "0"]).failure_mentioning("substeps");
+}

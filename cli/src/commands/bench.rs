@@ -80,7 +80,7 @@ pub(crate) fn fit_config(threads: u32, max_evaluations: u64) -> FitConfig {
 }
 
 /// Writes CSV lines to `path`, when one is given.
-fn write_csv(path: Option<&Path>, lines: &[String]) -> Result<()> {
+pub(crate) fn write_csv(path: Option<&Path>, lines: &[String]) -> Result<()> {
     let Some(path) = path else { return Ok(()) };
     let mut f =
         std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
@@ -238,13 +238,17 @@ pub(crate) fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> 
     })
 }
 
-/// `--sweep`: the scene made once at the requested resolution with 4 substeps, then fitted with
+/// `--sweep`: the scene made once at the requested resolution with the preset's substeps, then fitted with
 /// every combination of simulation grid and substeps, so a user can pick an operating point.
 fn run_sweep(args: &BenchFitArgs) -> Result<()> {
     let setup = Setup::new(args)?;
     let (truth, config, grid) = (setup.truth(), &setup.config, &setup.synth.scene.grid);
     println!(
-        "lift-corner made at {n}×{n} with 4 substeps, {} frames; fitted with {} threads, ≤ {} fabric candidates",
+        "lift-corner made at {n}×{n} with {} substeps, {} frames; fitted with {} threads, ≤ {} fabric candidates",
+        match setup.synth.scene.sim.substeps {
+            Substeps::Fixed(n) => n.to_string(),
+            Substeps::Adaptive { .. } => "adaptive".to_string(),
+        },
         args.frames,
         args.threads,
         args.max_evaluations,

@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod bench_attractors;
 pub mod bench_load;
+pub mod bench_sensitivity;
 pub mod bench_service;
 pub mod demo;
 pub mod fit;

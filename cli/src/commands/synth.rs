@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use clothfit_cloth::dynamics::Substeps;
 use clothfit_cloth::io::{
     image_path, load_scene, mask_path, write_colour_png, write_mask_png, write_obj, write_scene,
     write_truth_driven, write_truth_fabric, SCENE_FILE,
@@ -29,7 +30,10 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     };
     anyhow::ensure!(params.resolution >= 2, "--resolution must be at least 2");
     anyhow::ensure!(params.frames >= 1, "--frames must be at least 1");
-    let synth = lift_corner(&params).context("building the synthetic cameras")?;
+    let mut synth = lift_corner(&params).context("building the synthetic cameras")?;
+    if let Some(n) = args.substeps {
+        synth.scene.sim.substeps = Substeps::Fixed(n);
+    }
     let dir = &args.out;
     write_scene(dir, &synth.scene)?;
     // Simulate the scene as read back from disk, so that `simulate` on it repeats this run
@@ -121,6 +125,7 @@ pub fn write_fit_scene(dir: &Path, resolution: usize, frames: u32) -> Result<()>
         resolution,
         frames,
         seed: 1,
+        substeps: None,
         size: (640, 480),
         no_images: true,
         video: false,

@@ -1,0 +1,43 @@
+//! `clothfit bench sensitivity` on a small scene: unperturbed runs repeat the reference exactly,
+//! perturbed ones stray from it, and every run is in the CSV.
+
+use clothfit_tests::clothfit;
+
+#[test]
+fn the_sensitivity_table_measures_each_substep_noise_and_seed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let csv = tmp.path().join("sensitivity.csv");
+    let run = clothfit(&[
+        "bench",
+        "sensitivity",
+        "--resolution",
+        "6",
+        "--frames",
+        "40",
+        "--substeps",
+        "2,4",
+        "--noise-mm",
+        "0,5",
+        "--seeds",
+        "2",
+        "--csv",
+        csv.to_str().unwrap(),
+    ])
+    .success();
+    assert!(run.stdout().contains("median mm"), "{}", run.stdout());
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 2 * 2 * 2, "{text}");
+    for row in &rows {
+        let (noise, mean_mm) = (row[1], row[3]);
+        if noise == 0.0 {
+            assert_eq!(mean_mm, 0.0, "an unperturbed run strayed: {row:?}");
+        } else {
+            assert!(mean_mm > 0.1, "5 mm of noise moved nothing: {row:?}");
+        }
+    }
+}
