@@ -64,3 +64,54 @@ fn fit_writes_a_complete_result_directory() {
         );
     }
 }
+
+#[test]
+fn a_scene_with_no_free_parameters_is_fitted_at_its_fabric() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    let dir = scene.to_str().unwrap();
+    clothfit(&[
+        "synth",
+        "--out",
+        dir,
+        "--resolution",
+        "6",
+        "--frames",
+        "6",
+        "--size",
+        "160,120",
+        "--no-images",
+    ])
+    .success();
+    // Fix the fabric: drop every [fit.bounds.*] table.
+    let toml = std::fs::read_to_string(scene.join("scene.toml")).unwrap();
+    let mut fixed = String::new();
+    let mut skipping = false;
+    for line in toml.lines() {
+        if line.starts_with('[') {
+            skipping = line.starts_with("[fit.bounds");
+        }
+        if !skipping {
+            fixed.push_str(line);
+            fixed.push('\n');
+        }
+    }
+    assert_ne!(
+        fixed, toml,
+        "the synthetic scene has free parameters to drop"
+    );
+    std::fs::write(scene.join("scene.toml"), fixed).unwrap();
+    let out = tmp.path().join("fit");
+    clothfit(&["fit", dir, "--out", out.to_str().unwrap(), "--threads", "2"]).success();
+    let result = read_result(&out);
+    assert_eq!(result["frames"].as_array().unwrap().len(), 6);
+    // Its progress plots are drawn from an empty history.
+    for plot in ["progress_evaluations.png", "progress_time.png"] {
+        let path = out.join("plots").join(plot);
+        assert!(
+            std::fs::metadata(&path).is_ok_and(|m| m.len() > 0),
+            "{}",
+            path.display()
+        );
+    }
+}
