@@ -186,7 +186,8 @@ pub struct BenchSensitivityArgs {
     #[arg(long, default_value_t = 100)]
     pub frames: u32,
     /// Substeps per frame to measure.
-    #[arg(long, value_delimiter = ',', default_values_t = [4, 8])]
+    #[arg(long, value_delimiter = ',', default_values_t = [4, 8],
+          value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub substeps: Vec<u32>,
     /// Standard deviations of the corner's noise, mm.
     #[arg(long, value_delimiter = ',', default_values_t = [1.0, 2.0, 5.0])]

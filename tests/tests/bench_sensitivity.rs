@@ -41,3 +41,17 @@ fn the_sensitivity_table_measures_each_substep_noise_and_seed() {
         }
     }
 }
+
+#[test]
+fn bad_settings_are_refused_by_name() {
+    for (flag, value) in [
+        ("--substeps", "0"),
+        ("--noise-mm", "-1"),
+        ("--noise-mm", "nan"),
+        ("--resolution", "1"),
+    ] {
+        let setting = format!("{flag}={value}");
+        clothfit(&["bench", "sensitivity", &setting, "--frames", "3"])
+            .failure_mentioning(flag.trim_start_matches('-'));
+    }
+}

@@ -238,8 +238,9 @@ pub(crate) fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> 
     })
 }
 
-/// `--sweep`: the scene made once at the requested resolution with the preset's substeps, then fitted with
-/// every combination of simulation grid and substeps, so a user can pick an operating point.
+/// `--sweep`: the scene made once at the requested resolution with the preset's substeps, then
+/// fitted with every combination of simulation grid and substeps, so a user can pick an
+/// operating point.
 fn run_sweep(args: &BenchFitArgs) -> Result<()> {
     let setup = Setup::new(args)?;
     let (truth, config, grid) = (setup.truth(), &setup.config, &setup.synth.scene.grid);

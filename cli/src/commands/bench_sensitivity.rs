@@ -15,6 +15,15 @@ use crate::accuracy::{mean, vertex_error};
 use crate::args::BenchSensitivityArgs;
 
 pub fn run(args: &BenchSensitivityArgs) -> Result<()> {
+    anyhow::ensure!(args.resolution >= 2, "--resolution must be at least 2");
+    anyhow::ensure!(args.frames >= 2, "--frames must be at least 2");
+    if let Some(bad) = args
+        .noise_mm
+        .iter()
+        .find(|s| !(s.is_finite() && **s >= 0.0))
+    {
+        anyhow::bail!("--noise-mm: {bad} is not a finite, non-negative deviation");
+    }
     let params = LiftCornerParams {
         resolution: args.resolution,
         frames: args.frames,
@@ -35,7 +44,7 @@ pub fn run(args: &BenchSensitivityArgs) -> Result<()> {
     );
     let mut csv = vec!["substeps,noise_mm,seed,mean_vertex_mm,last_frame_vertex_mm".to_string()];
     for &substeps in &args.substeps {
-        synth.scene.sim.substeps = Substeps::Fixed(substeps.max(1));
+        synth.scene.sim.substeps = Substeps::Fixed(substeps);
         let simulate = |driven: &[Vec<Vec3>]| {
             simulate_frames(&synth.scene, &synth.fabric, &Pose::default(), driven)
                 .with_context(|| format!("simulating with {substeps} substeps"))
