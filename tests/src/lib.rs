@@ -108,6 +108,26 @@ pub fn small_scene(dir: &Path, frames: u32) -> String {
     p
 }
 
+/// Runs `clothfit synth` for a lift-corner scene at `out` with `resolution`² particles,
+/// `frames` frames, 160×120 masks and no colour frames, and `extra` arguments.
+pub fn synth_masks_only(out: &Path, resolution: u32, frames: u32, extra: &[&str]) -> Run {
+    let (resolution, frames) = (resolution.to_string(), frames.to_string());
+    let mut args = vec![
+        "synth",
+        "--out",
+        out.to_str().expect("utf-8 temp path"),
+        "--resolution",
+        &resolution,
+        "--frames",
+        &frames,
+        "--size",
+        "160,120",
+        "--no-images",
+    ];
+    args.extend_from_slice(extra);
+    clothfit(&args)
+}
+
 /// A lift-corner scene from `clothfit synth` (`resolution`² particles, `frames` frames,
 /// 160×120 masks, no colour frames) in a temporary directory, and its bundle as a job
 /// carries it.
@@ -117,20 +137,7 @@ pub fn synth_bundle(
 ) -> (tempfile::TempDir, clothfit_proto::SceneBundle) {
     let dir = tempfile::tempdir().expect("temp dir");
     let path = dir.path().join("scene");
-    let p = path.to_str().expect("utf-8").to_string();
-    clothfit(&[
-        "synth",
-        "--out",
-        &p,
-        "--resolution",
-        &resolution.to_string(),
-        "--frames",
-        &frames.to_string(),
-        "--size",
-        "160,120",
-        "--no-images",
-    ])
-    .success();
+    synth_masks_only(&path, resolution, frames, &[]).success();
     let (_, bundle) = clothfit_proto::bundle_from_dir(&path).expect("scene loads");
     (dir, bundle)
 }

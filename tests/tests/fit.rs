@@ -1,6 +1,6 @@
 //! `clothfit fit` end to end on a tiny synthetic scene: a complete result directory.
 
-use clothfit_tests::{clothfit, read_result};
+use clothfit_tests::{clothfit, read_result, synth_masks_only};
 
 #[test]
 fn fit_writes_a_complete_result_directory() {
@@ -70,19 +70,7 @@ fn a_scene_with_no_free_parameters_is_fitted_at_its_fabric() {
     let tmp = tempfile::tempdir().unwrap();
     let scene = tmp.path().join("scene");
     let dir = scene.to_str().unwrap();
-    clothfit(&[
-        "synth",
-        "--out",
-        dir,
-        "--resolution",
-        "6",
-        "--frames",
-        "6",
-        "--size",
-        "160,120",
-        "--no-images",
-    ])
-    .success();
+    synth_masks_only(&scene, 6, 6, &[]).success();
     // Fix the fabric: drop every [fit.bounds.*] table.
     let toml = std::fs::read_to_string(scene.join("scene.toml")).unwrap();
     let mut fixed = String::new();

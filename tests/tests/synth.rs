@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use clothfit_cloth::io::{image_path, mask_path, read_mask_png};
-use clothfit_tests::{clothfit, small_scene};
+use clothfit_tests::{clothfit, small_scene, synth_masks_only};
 
 const CAMERAS: [&str; 3] = ["cam0", "cam1", "cam2"];
 
@@ -53,20 +53,7 @@ fn synth_writes_a_colour_frame_per_camera_and_frame() {
 fn no_images_writes_none() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("scene");
-    let p = out.to_str().unwrap();
-    clothfit(&[
-        "synth",
-        "--out",
-        p,
-        "--resolution",
-        "6",
-        "--frames",
-        "2",
-        "--size",
-        "160,120",
-        "--no-images",
-    ])
-    .success();
+    synth_masks_only(&out, 6, 2, &[]).success();
     assert!(
         mask_path(&out, "cam0", 0).exists(),
         "masks are still written"
@@ -82,21 +69,7 @@ fn substeps_set_the_truth_and_the_written_scene_alike() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("scene");
     let p = out.to_str().unwrap();
-    clothfit(&[
-        "synth",
-        "--out",
-        p,
-        "--resolution",
-        "6",
-        "--frames",
-        "30",
-        "--size",
-        "160,120",
-        "--no-images",
-        "--substeps",
-        "8",
-    ])
-    .success();
+    synth_masks_only(&out, 6, 30, &["--substeps", "8"]).success();
     let toml = std::fs::read_to_string(out.join("scene.toml")).unwrap();
     assert!(toml.contains("substeps = 8"), "{toml}");
     // The scene as written repeats the truth's masks exactly, so both used 8 substeps.
