@@ -61,13 +61,13 @@ pub fn run(args: &BenchSensitivityArgs) -> Result<()> {
                     .zip(&reference)
                     .map(|(a, b)| vertex_error(&grid, a, &grid, b))
                     .collect();
-                per_seed.push(1000.0 * mean(&distances));
-                last.push(1000.0 * distances.last().copied().unwrap_or(0.0));
+                let mean_mm = 1000.0 * mean(&distances);
+                let last_mm = 1000.0 * distances.last().copied().unwrap_or(0.0);
                 csv.push(format!(
-                    "{substeps},{noise_mm},{seed},{:.3},{:.3}",
-                    per_seed[per_seed.len() - 1],
-                    last[last.len() - 1]
+                    "{substeps},{noise_mm},{seed},{mean_mm:.3},{last_mm:.3}"
                 ));
+                per_seed.push(mean_mm);
+                last.push(last_mm);
             }
             let list: Vec<String> = per_seed.iter().map(|d| format!("{d:.1}")).collect();
             println!(
