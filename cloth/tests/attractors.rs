@@ -42,12 +42,13 @@ fn reference_run(n: usize, jerk: bool, mut before_frame: impl FnMut(&mut Simulat
     s
 }
 
-/// Fingerprints of `reference_run` taken on the simulator before attractors were added
-/// (commit 15b69ce), for (grid side, jerk).
+/// Fingerprints of `reference_run` without attractors, for (grid side, jerk). They were
+/// taken again when ground friction moved into the solve; until then they were those of the
+/// simulator before attractors were added (commit 15b69ce).
 const BEFORE_ATTRACTORS: [(usize, bool, u64); 3] = [
-    (9, false, 0xc87e_af51_ccfa_1e1a),
-    (20, false, 0xaa60_012e_1875_5305),
-    (12, true, 0x99b8_a2d3_f50e_a23e),
+    (9, false, 0x0bfb_f678_10e8_5a59),
+    (20, false, 0xd261_4328_2d85_ec2c),
+    (12, true, 0xdacb_8988_3a70_b4d3),
 ];
 
 #[test]

@@ -189,13 +189,14 @@ fn fold(n: usize, self_collision: Option<SelfCollisionParams>) -> FoldReport {
     }
 }
 
-/// Fingerprints of runs with self-collision off, taken on the simulator before
-/// self-collision existed (commit 2691d87): the fold at 12×12 and 20×20.
+/// Fingerprints of runs with self-collision off: the fold at 12×12 and 20×20. They were
+/// taken again when ground friction moved into the solve; until then they were those of the
+/// simulator before self-collision existed (commit 2691d87).
 const BEFORE_SELF_COLLISION: [(usize, u64); 2] =
-    [(12, 0xcfcb_2639_d436_d5aa), (20, 0x3214_3ad9_05b0_3ff0)];
+    [(12, 0x75f8_7cfa_c8e6_fa8a), (20, 0x3ceb_c308_f331_b1d7)];
 
 /// The same for the positions after all 100 frames of the lift-corner preset.
-const LIFT_CORNER_BEFORE: u64 = 0x45cb_1c81_6349_25bc;
+const LIFT_CORNER_BEFORE: u64 = 0x7b08_cb66_747f_68ee;
 
 #[test]
 fn self_collision_off_is_bit_identical_to_before() {

@@ -30,6 +30,11 @@ const MAX_CONTACT_PASSES: usize = 3;
 /// A resting particle is released mid-step when the ground would pull it down by more than
 /// this fraction of its weight; weaker pulls are released by the next step's force test.
 const ADHESION_RELEASE: Real = 0.1;
+/// Below this tangential speed, m/s, ground friction acts as a viscous drag that brings the
+/// particle to rest rather than as a constant force (regularised Coulomb friction). From 1 to
+/// 50 mm/s it changes little (`clothfit bench sensitivity`); a cloth held below its sliding
+/// load creeps at less than this.
+const STICK_SPEED: Real = 0.005;
 
 /// What a linear solve computes.
 #[derive(Clone, Copy)]
@@ -118,6 +123,9 @@ struct Scratch {
     xk: Vec<Vec3>,
     vk: Vec<Vec3>,
     normals: Vec<Vec3>,
+    /// Per particle, the ground's friction coefficient for this step, force per tangential
+    /// speed (kg/s); empty when no particle rests on a surface with friction.
+    ground_friction: Vec<Real>,
     /// States to come back to when an adaptive step is split, one per depth.
     snapshots: Vec<ClothState>,
 }
@@ -336,6 +344,10 @@ impl Simulator {
         self.linearise(h);
         self.baraff_witkin_rhs(h);
         self.constrain(h, path, s_end);
+        if self.friction_coefficients(h) {
+            self.add_friction(h);
+            self.rhs_from_force(h);
+        }
         let mut converged = self.solve(Unknown::VelocityChange);
         for _ in 1..MAX_CONTACT_PASSES {
             if !self.release_adhesive_contacts(h) {
@@ -360,6 +372,7 @@ impl Simulator {
                 self.advance_iterate(h);
             }
             self.linearise(h);
+            self.add_friction(h);
             self.newton_rhs(h);
             if self.residual_norm() <= NEWTON_TOLERANCE * reference {
                 break;
@@ -369,7 +382,6 @@ impl Simulator {
             // Contacts the corrected step pulls off the ground are free in the next iteration.
             self.release_adhesive_contacts(h);
         }
-        self.apply_friction();
         if self.collider.is_some() {
             self.collide_self(h);
         }
@@ -469,8 +481,60 @@ impl Simulator {
         multigrid.linearise(x, h, damping, &system.attraction);
     }
 
-    /// Marks driven and resting particles as constrained and sets their prescribed Δv. A
-    /// resting particle whose net impulse already points up is left free: it is being lifted.
+    /// Regularised Coulomb friction on resting particles: a force `−c v_t` on the tangential
+    /// velocity at the step's end, with `c = μ N / max(|v_t|, stick speed)` taken from the
+    /// step's start speed and the ground's normal impulse as the right-hand side predicts it.
+    /// A sliding particle feels μ N; a slow one is brought to rest smoothly. Unlike a
+    /// stick-or-slip decision after the solve, this is continuous in the state, so the resting
+    /// cloth does not branch on tiny differences. Returns whether any particle has friction.
+    fn friction_coefficients(&mut self, h: Real) -> bool {
+        let mu = self.fabric.friction;
+        let Scratch {
+            system,
+            dv,
+            rhs,
+            ground_friction,
+            ..
+        } = &mut self.scratch;
+        ground_friction.clear();
+        if mu <= 0.0 {
+            return false;
+        }
+        ground_friction.extend((0..dv.len()).map(|i| {
+            if system.constraint[i] != Constraint::Ground {
+                return 0.0;
+            }
+            // The impulse that stops the particle's fall and holds it against its load.
+            let impulse = (system.diag[i] * dv[i].y - rhs[i].y).max(0.0);
+            let v = self.state.velocities[i];
+            mu * impulse / (h * v.x.hypot(v.z).max(STICK_SPEED))
+        }));
+        true
+    }
+
+    /// Adds the ground friction of `friction_coefficients` to the forces at the iterate and
+    /// to the system.
+    fn add_friction(&mut self, h: Real) {
+        let Scratch {
+            system,
+            force,
+            vk,
+            ground_friction,
+            ..
+        } = &mut self.scratch;
+        if ground_friction.is_empty() {
+            return;
+        }
+        system.set_friction(ground_friction.iter().map(|c| h * c));
+        for ((f, v), &c) in force.iter_mut().zip(vk.iter()).zip(ground_friction.iter()) {
+            f.x -= c * v.x;
+            f.z -= c * v.z;
+        }
+    }
+
+    /// Marks driven, resting and landing particles as constrained and sets their prescribed
+    /// Δv. A resting particle whose net impulse already points up is left free: it is being
+    /// lifted.
     fn constrain(&mut self, h: Real, path: &DrivenPath, s_end: Real) {
         let Scratch {
             system, dv, rhs, ..
@@ -485,7 +549,11 @@ impl Simulator {
         dv.clear();
         for (((xi, vi), ai), bi) in x.iter().zip(v).zip(acceleration).zip(rhs.iter()) {
             let guess = ai * h;
-            if xi.y <= CONTACT_HEIGHT && bi.y <= 0.0 {
+            let resting = xi.y <= CONTACT_HEIGHT && bi.y <= 0.0;
+            // A particle that would pass through the ground this step lands in the solve, so
+            // that its impact and friction act within the step instead of after it.
+            let landing = xi.y > CONTACT_HEIGHT && xi.y + h * (vi.y + guess.y) < 0.0;
+            if resting || landing {
                 system.constraint.push(Constraint::Ground);
                 // Land exactly on y = 0 at the step's end.
                 dv.push(Vec3::new(guess.x, -xi.y / h - vi.y, guess.z));
@@ -505,7 +573,6 @@ impl Simulator {
         let Scratch {
             system,
             force,
-            rhs,
             a_dv,
             ..
         } = &mut self.scratch;
@@ -513,6 +580,15 @@ impl Simulator {
         a_dv.resize(force.len(), Vec3::zeros());
         // apply_stiffness adds h² K v₀.
         system.apply_stiffness(&self.springs, &self.state.velocities, a_dv);
+        self.rhs_from_force(h);
+    }
+
+    /// `b = h f₀ − h² K v₀` from the forces, with `h² K v₀` left in `a_dv` by
+    /// `baraff_witkin_rhs`.
+    fn rhs_from_force(&mut self, h: Real) {
+        let Scratch {
+            force, rhs, a_dv, ..
+        } = &mut self.scratch;
         rhs.clear();
         rhs.extend(force.iter().zip(a_dv.iter()).map(|(f, kv)| f * h - kv));
     }
@@ -557,7 +633,8 @@ impl Simulator {
     }
 
     /// Solves the system for the unknown; contacts keep the prescription `constrain` gave them.
-    /// Leaves the ground's impulse on each particle, `(A x − b)_y`, in `a_dv` for friction.
+    /// Leaves the ground's impulse on each particle, `(A x − b)_y`, in `a_dv` for the contact
+    /// release.
     fn solve(&mut self, unknown: Unknown) -> bool {
         let Scratch {
             system,
@@ -600,26 +677,6 @@ impl Simulator {
             }
         }
         stats.converged
-    }
-
-    /// Coulomb friction on resting particles: the tangential velocity loses at most μ times the
-    /// ground's normal impulse, and sticks when that is enough to stop it.
-    fn apply_friction(&mut self) {
-        let mu = self.fabric.friction;
-        if mu <= 0.0 {
-            return;
-        }
-        let Scratch {
-            system, dv, a_dv, ..
-        } = &mut self.scratch;
-        for i in 0..dv.len() {
-            if system.constraint[i] != Constraint::Ground {
-                continue;
-            }
-            let normal_impulse = a_dv[i].y.max(0.0);
-            let v = self.state.velocities[i] + dv[i];
-            dv[i] = friction(v, mu * normal_impulse / self.mass[i]) - self.state.velocities[i];
-        }
     }
 
     /// Cloth–cloth repulsion and friction on the step's end velocities `v₀ + Δv`.

@@ -39,6 +39,9 @@ pub(crate) struct ImplicitSystem {
     pub diag: Vec<Real>,
     /// `h·drag·area` and the unit normal per particle, when air drag is on.
     pub drag: Vec<(Real, Vec3)>,
+    /// `h·c` per particle on the tangential (x, z) components, where `c` is the ground's
+    /// friction coefficient (force per speed); empty when no particle has friction.
+    pub friction: Vec<Real>,
     /// Per spring `h² k`, the transverse factor `max(0, 1 − L/l)` and the unit direction.
     pub spring: Vec<(Real, Real, Vec3)>,
     /// Per spring, its block `h² k (s I + (1 − s) d dᵀ)` of A as `[xx, xy, xz, yy, yz, zz]`,
@@ -105,7 +108,7 @@ fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
 
 impl ImplicitSystem {
     /// Fills the mass, spring and bending terms linearised at positions `x` for a step of `h`
-    /// seconds with mass damping `damping`; clears drag.
+    /// seconds with mass damping `damping`; clears drag and friction.
     pub fn linearise(
         &mut self,
         springs: &SpringSet,
@@ -118,6 +121,7 @@ impl ImplicitSystem {
         self.diag
             .extend(mass.iter().map(|&m| m * (1.0 + h * damping)));
         self.drag.clear();
+        self.friction.clear();
         let h2 = h * h;
         self.spring.clear();
         self.spring.extend(
@@ -201,6 +205,10 @@ impl ImplicitSystem {
         }
         for ((o, x), &(c, n)) in out.iter_mut().zip(p).zip(&self.drag) {
             *o += n * (c * n.dot(x));
+        }
+        for ((o, x), &c) in out.iter_mut().zip(p).zip(&self.friction) {
+            o.x += c * x.x;
+            o.z += c * x.z;
         }
         self.apply_stiffness(springs, p, out);
     }
@@ -319,6 +327,24 @@ impl ImplicitSystem {
                     }
                 }
             }
+        }
+    }
+
+    /// Sets the friction terms (`h·c` per particle) of a system whose preconditioner is
+    /// built, and adds them to its diagonal.
+    pub fn set_friction(&mut self, friction: impl Iterator<Item = Real>) {
+        self.friction.clear();
+        self.friction.extend(friction);
+        for ((&c, inv), block) in self
+            .friction
+            .iter()
+            .zip(&mut self.inv_diag)
+            .zip(&mut self.smoother_blocks)
+        {
+            inv.x = 1.0 / (1.0 / inv.x + c);
+            inv.z = 1.0 / (1.0 / inv.z + c);
+            block[(0, 0)] += c;
+            block[(2, 2)] += c;
         }
     }
 
