@@ -341,3 +341,51 @@ fn bad_targets_are_rejected() {
         SimError::NonFiniteTarget { index: 0 }
     );
 }
+
+/// The lift-corner clip is not chaotic at the default 4 substeps: moving the corner's path by
+/// a millimetre moves the cloth by millimetres, not onto another branch of the swing. With
+/// friction as a stick-or-slip projection after the solve, two of these three paths strayed by
+/// 68 and 69 mm on average; with friction in the solve, 11.2, 0.9 and 0.7 mm.
+#[test]
+fn a_millimetre_of_corner_noise_moves_the_lift_corner_clip_by_millimetres() {
+    use clothfit_cloth::model::Pose;
+    use clothfit_cloth::pipeline::simulate_frames;
+    use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+
+    let synth = lift_corner(&LiftCornerParams::default()).expect("valid cameras");
+    assert_eq!(synth.scene.sim.substeps, Substeps::Fixed(4));
+    let run = |driven: &[Vec<Vec3>]| {
+        simulate_frames(&synth.scene, &synth.fabric, &Pose::default(), driven)
+            .expect("the preset is stable")
+    };
+    let reference = run(&synth.driven);
+    let mut strays = Vec::new();
+    for phase in [0.0, 1.0, 2.0] {
+        // A deterministic wobble of 1 mm in the horizontal plane, from the lift on.
+        let wobbled: Vec<Vec<Vec3>> = synth
+            .driven
+            .iter()
+            .enumerate()
+            .map(|(f, points)| {
+                let a = 1.7 * f as Real + phase;
+                let offset = if f > 8 {
+                    Vec3::new(a.sin(), 0.0, a.cos()) * 0.001
+                } else {
+                    Vec3::zeros()
+                };
+                points.iter().map(|p| p + offset).collect()
+            })
+            .collect();
+        let frames = run(&wobbled);
+        let total: Real = frames
+            .iter()
+            .zip(&reference)
+            .flat_map(|(a, b)| a.iter().zip(b).map(|(p, q)| (p - q).norm()))
+            .sum();
+        strays.push(total / (frames.len() * frames[0].len()) as Real);
+    }
+    assert!(
+        strays.iter().all(|&d| d < 0.02),
+        "mean vertex distance to the unperturbed clip, m: {strays:?}"
+    );
+}
