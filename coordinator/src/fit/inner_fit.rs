@@ -1,8 +1,10 @@
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
+use clothfit_cloth::camera::Camera;
 use clothfit_cloth::dynamics::ClothState;
+use clothfit_cloth::geometry::Aabb;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::pipeline::{FrameEvaluator, FrameScorer, Observations};
@@ -92,13 +94,19 @@ pub async fn fit_frames_with(
         abandoned_at: None,
         failure: None,
     };
+    let workspace = Workspace::of(scene, &start.positions);
     let mut state = StartState::new(start);
     for frame in 1..frames {
         if cancel.load(Ordering::Relaxed) {
             fit.abandoned_at = Some(frame);
             return fit;
         }
-        let predicted = predict(&fit.driven, config.warm_start);
+        let last = &fit.driven[fit.driven.len() - 1];
+        let inside: Vec<bool> = last.iter().map(|p| workspace.contains(p)).collect();
+        let mut predicted = predict(&fit.driven, config.warm_start);
+        if !workspace.keeps(&inside, &predicted) {
+            predicted.clone_from(last);
+        }
         let lookahead = frame + 1 < frames;
         let outcome = fit_one_frame(
             steps,
@@ -106,16 +114,26 @@ pub async fn fit_frames_with(
             &state,
             &predicted,
             &fit.driven,
-            lookahead,
+            FrameContext {
+                lookahead,
+                workspace: &workspace,
+                inside: &inside,
+            },
             config,
         )
         .await;
         fit.evaluations += outcome.evaluations;
-        let Some((targets, _search_value)) = outcome.best else {
+        let Some((mut targets, _search_value)) = outcome.best else {
             fit.failure = Some(format!("frame {frame}: {}", outcome.reason));
             fit.total_error = f64::INFINITY;
             return fit;
         };
+        if outcome.blind {
+            // No trial changed what the cameras see (the simulated cloth is out of their
+            // view): the prediction would coast on, ever faster, so the points stay put.
+            tracing::debug!(frame, "the cameras cannot see the driven points move");
+            targets.clone_from(&fit.driven[fit.driven.len() - 1]);
+        }
         // Re-run the winner to get its end state (the search keeps values, not states). The
         // search's value may include the smoothness and look-ahead terms; the frame's error
         // is the silhouette error alone.
@@ -179,9 +197,62 @@ pub fn replay(
     Ok(positions)
 }
 
+/// Where the driven points may go: into the view of a fit camera, and no further than one
+/// cloth diagonal from where the cloth lay. A point outside it changes nothing the cameras see,
+/// or drags the whole cloth out of sight, so a search that lost the cloth would coast there.
+struct Workspace<'a> {
+    cameras: Vec<&'a Camera>,
+    reach: Aabb,
+}
+
+impl<'a> Workspace<'a> {
+    fn of(scene: &'a Scene, start: &[Vec3]) -> Workspace<'a> {
+        let cloth = Aabb::around(start.iter().copied());
+        Workspace {
+            cameras: scene
+                .cameras
+                .iter()
+                .filter(|c| c.usage.is_fit())
+                .map(|c| &c.camera)
+                .collect(),
+            reach: cloth.inflated((cloth.max - cloth.min).norm()),
+        }
+    }
+
+    fn contains(&self, p: &Vec3) -> bool {
+        let within = (0..3).all(|k| (self.reach.min[k]..=self.reach.max[k]).contains(&p[k]));
+        within
+            && self.cameras.iter().any(|camera| {
+                camera.project(p).is_some_and(|q| {
+                    (0.0..f64::from(camera.width())).contains(&q.x)
+                        && (0.0..f64::from(camera.height())).contains(&q.y)
+                })
+            })
+    }
+
+    /// Whether every point that was `inside` still is at `points`.
+    fn keeps(&self, inside: &[bool], points: &[Vec3]) -> bool {
+        inside
+            .iter()
+            .zip(points)
+            .all(|(&was, p)| !was || self.contains(p))
+    }
+}
+
+/// What one frame's search needs besides its start and settings.
+struct FrameContext<'a> {
+    /// Score the next frame too.
+    lookahead: bool,
+    workspace: &'a Workspace<'a>,
+    /// Which driven points were inside the workspace at the previous frame.
+    inside: &'a [bool],
+}
+
 struct FrameOutcome {
     best: Option<(Vec<Vec3>, f64)>,
     evaluations: u64,
+    /// Every trial scored the same silhouette error: the search had nothing to go by.
+    blind: bool,
     reason: String,
 }
 
@@ -191,7 +262,7 @@ async fn fit_one_frame(
     state: &Arc<StartState>,
     predicted: &[Vec3],
     history: &[Vec<Vec3>],
-    lookahead: bool,
+    context: FrameContext<'_>,
     config: &InnerConfig,
 ) -> FrameOutcome {
     let range = 2.0 * config.radius;
@@ -213,6 +284,7 @@ async fn fit_one_frame(
     let failed = |reason: String| FrameOutcome {
         best: None,
         evaluations: 0,
+        blind: false,
         reason,
     };
     let apps = AppsConfig {
@@ -233,13 +305,21 @@ async fn fit_one_frame(
         last: history.last().cloned().unwrap_or_default(),
         before: history.len().checked_sub(2).map(|k| history[k].clone()),
         smoothness: config.smoothness,
-        lookahead: if lookahead { config.lookahead } else { 0.0 },
+        lookahead: if context.lookahead {
+            config.lookahead
+        } else {
+            0.0
+        },
+        workspace: context.workspace,
+        inside: context.inside,
+        seen: Mutex::new((f64::INFINITY, f64::NEG_INFINITY, 0)),
     };
     let mut search = search;
     match search.run(&objective).await {
         Ok(r) => FrameOutcome {
             best: Some((to_points(&r.best_x), r.best_value)),
             evaluations: r.evaluations,
+            blind: objective.is_flat(),
             reason: String::new(),
         },
         Err(e) => failed(e.to_string()),
@@ -257,6 +337,28 @@ struct FrameObjective<'a, S> {
     before: Option<Vec<Vec3>>,
     smoothness: f64,
     lookahead: f64,
+    workspace: &'a Workspace<'a>,
+    /// Which driven points were inside the workspace at the previous frame: those may not
+    /// leave it.
+    inside: &'a [bool],
+    /// The lowest and highest silhouette terms scored so far, and how many.
+    seen: Mutex<(f64, f64, u64)>,
+}
+
+impl<S> FrameObjective<'_, S> {
+    fn record(&self, silhouettes: f64) {
+        let mut seen = self.seen.lock().unwrap_or_else(|p| p.into_inner());
+        let (low, high, count) = &mut *seen;
+        *low = low.min(silhouettes);
+        *high = high.max(silhouettes);
+        *count += 1;
+    }
+
+    /// Whether at least two trials were scored and all alike.
+    fn is_flat(&self) -> bool {
+        let (low, high, count) = *self.seen.lock().unwrap_or_else(|p| p.into_inner());
+        count > 1 && low == high
+    }
 }
 
 impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
@@ -284,27 +386,33 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
                 .map(|(p, q)| p + (p - q))
                 .collect()
         });
-        let step = self.steps.step(FrameStep {
-            frame: self.frame,
-            start: Arc::clone(self.start),
-            targets,
-            lookahead: next,
-            keep_state: false,
+        let step = self.workspace.keeps(self.inside, &targets).then(|| {
+            self.steps.step(FrameStep {
+                frame: self.frame,
+                start: Arc::clone(self.start),
+                targets,
+                lookahead: next,
+                keep_state: false,
+            })
         });
         let (smoothness, lookahead) = (self.smoothness, self.lookahead);
         async move {
+            let Some(step) = step else {
+                return EvalOutcome::failed("a driven point would leave the workspace");
+            };
             let value = match step.await {
                 Ok(v) => v,
                 Err(reason) => return EvalOutcome::failed(reason),
             };
-            let mut total = value.error;
-            if let Some(acc) = acceleration {
-                total += smoothness * acc;
-            }
+            let mut silhouettes = value.error;
             if let Some(next_error) = value.lookahead_error {
-                total += lookahead * next_error;
+                silhouettes += lookahead * next_error;
             }
-            EvalOutcome::Value(total)
+            self.record(silhouettes);
+            EvalOutcome::Value(match acceleration {
+                Some(acc) => silhouettes + smoothness * acc,
+                None => silhouettes,
+            })
         }
     }
 }
@@ -326,4 +434,103 @@ fn to_points(x: &[f64]) -> Vec<Vec3> {
     x.chunks_exact(3)
         .map(|c| Vec3::new(c[0], c[1], c[2]))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::StepValue;
+    use super::*;
+    use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+
+    /// The corner moves 1 cm a frame and the cameras see it up to frame `BLIND_FROM`; after
+    /// that every trial scores the same.
+    struct FadingView;
+
+    const BLIND_FROM: u32 = 5;
+
+    fn truth(frame: u32) -> Vec3 {
+        Vec3::new(0.01, 0.005, 0.0) * f64::from(frame)
+    }
+
+    fn error(frame: u32, targets: &[Vec3]) -> f64 {
+        if frame >= BLIND_FROM {
+            1.0
+        } else {
+            100.0 * (targets[0] - truth(frame)).norm_squared()
+        }
+    }
+
+    impl FrameStepper for FadingView {
+        fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
+            std::future::ready(Ok(StepValue {
+                error: error(step.frame, &step.targets),
+                lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
+                reached: step.keep_state.then(|| step.start.state.clone()),
+            }))
+        }
+    }
+
+    /// Every frame scores better the further the corner goes along +x.
+    struct Lure;
+
+    impl FrameStepper for Lure {
+        fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
+            std::future::ready(Ok(StepValue {
+                error: (-step.targets[0].x).exp(),
+                lookahead_error: step.lookahead.map(|next| (-next[0].x).exp()),
+                reached: step.keep_state.then(|| step.start.state.clone()),
+            }))
+        }
+    }
+
+    /// Runs a 20-frame inner fit of a small lift-corner scene with `steps`.
+    fn fit_with(steps: &impl FrameStepper) -> (Scene, InnerFit) {
+        let params = LiftCornerParams {
+            resolution: 4,
+            frames: 20,
+            image_size: (64, 48),
+            ..Default::default()
+        };
+        let synth = lift_corner(&params).unwrap();
+        let (data, _) = synth.render(&Pose::default()).unwrap();
+        let observations = Arc::new(Observations::new(&data));
+        let fit = futures::executor::block_on(fit_frames_with(
+            steps,
+            &data.scene,
+            &observations,
+            &Pose::default(),
+            params.frames,
+            &InnerConfig::default(),
+            None,
+            &AtomicBool::new(false),
+        ));
+        assert!(fit.failure.is_none(), "{:?}", fit.failure);
+        (data.scene, fit)
+    }
+
+    #[test]
+    fn driven_points_do_not_leave_the_workspace() {
+        let (scene, fit) = fit_with(&Lure);
+        let workspace = Workspace::of(&scene, &scene.grid.flat_positions(&Pose::default()));
+        let furthest = fit.driven.iter().map(|d| d[0].x).fold(0.0, f64::max);
+        assert!(furthest > 1.0, "the corner went only {furthest} m");
+        for (frame, driven) in fit.driven.iter().enumerate() {
+            assert!(
+                workspace.contains(&driven[0]),
+                "frame {frame}: {:?}",
+                driven[0]
+            );
+        }
+    }
+
+    #[test]
+    fn driven_points_hold_still_once_the_cameras_cannot_see_them_move() {
+        let (_, fit) = fit_with(&FadingView);
+        let last_seen = (BLIND_FROM - 1) as usize;
+        let off = (fit.driven[last_seen][0] - truth(BLIND_FROM - 1)).norm();
+        assert!(off < 0.003, "frame {last_seen} is {off} m off");
+        for (frame, driven) in fit.driven.iter().enumerate().skip(last_seen) {
+            assert_eq!(driven, &fit.driven[last_seen], "frame {frame}");
+        }
+    }
 }
