@@ -220,8 +220,7 @@ impl<'a> Workspace<'a> {
     }
 
     fn contains(&self, p: &Vec3) -> bool {
-        let within = (0..3).all(|k| (self.reach.min[k]..=self.reach.max[k]).contains(&p[k]));
-        within
+        self.reach.overlaps(&Aabb::around([*p]))
             && self.cameras.iter().any(|camera| {
                 camera.project(p).is_some_and(|q| {
                     (0.0..f64::from(camera.width())).contains(&q.x)
