@@ -111,6 +111,10 @@ pub struct SubmitArgs {
     /// Evaluate every fabric candidate to the end (no early abandonment).
     #[arg(long)]
     pub no_early_abandon: bool,
+    /// Fit the fabric to every frame at once, instead of to the first 40 and then as far as
+    /// the best fabric's fit follows the cloth.
+    #[arg(long)]
+    pub no_continuation: bool,
     /// Send each fabric candidate to one worker as a whole inner fit, instead of running the
     /// inner fit here and each frame's trials through the worker pool.
     #[arg(long)]
@@ -366,6 +370,10 @@ pub struct FitArgs {
     /// Evaluate every fabric candidate to the end (no early abandonment).
     #[arg(long)]
     pub no_early_abandon: bool,
+    /// Fit the fabric to every frame at once, instead of to the first 40 and then as far as
+    /// the best fabric's fit follows the cloth.
+    #[arg(long)]
+    pub no_continuation: bool,
     /// Start each frame's search where the points are, not where their motion predicts.
     #[arg(long)]
     pub no_warm_start: bool,

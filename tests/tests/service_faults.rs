@@ -34,6 +34,7 @@ fn options() -> pb::JobOptions {
         warm_start: None,
         deterministic: None,
         frame_steps: None,
+        continuation: None,
     }
 }
 

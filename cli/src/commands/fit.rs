@@ -32,6 +32,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             warm_start: Some(!args.no_warm_start),
             deterministic: None,
             frame_steps: Some(!args.whole_trials),
+            continuation: Some(!args.no_continuation),
         },
     )?;
     let result = runtime()?.block_on(async {

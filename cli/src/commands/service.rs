@@ -92,6 +92,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             warm_start: None,
             deterministic: None,
             frame_steps: Some(!args.whole_trials),
+            continuation: Some(!args.no_continuation),
         },
     )?;
     runtime()?.block_on(async {

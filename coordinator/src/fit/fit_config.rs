@@ -15,6 +15,46 @@ pub struct FitConfig {
     pub early_abandon: bool,
     /// Fit only the first `frames` frames (all when `None`).
     pub frames: Option<u32>,
+    /// Fit the fabric to a growing prefix of the frames instead of to all of them at once.
+    /// Default on; `None` runs one outer search over every frame.
+    pub continuation: Option<Continuation>,
+}
+
+/// Continuation over frames: the outer search first fits the fabric to the first
+/// `first_frames` frames; the best fabric's inner fit then runs over every frame, and while
+/// it follows the cloth (frame error at most `lost_error`) well past the last stage, a
+/// further stage fits the frames it follows, from the last stage's best with half its steps.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Continuation {
+    /// Frames of the first stage. Default 40: the lift-corner scene's lift and first swing.
+    pub first_frames: u32,
+    /// A frame whose fit error (Σ fit cameras of normalised XOR) is above this is lost.
+    /// Default 0.05: about 2.5 % of each of two fit cameras' silhouettes.
+    pub lost_error: f64,
+    /// A new stage must cover at least this factor of the last stage's frames. Default 1.25.
+    pub growth: f64,
+}
+
+impl Continuation {
+    /// The frames of the stage after one of `stage_frames` frames, given the per-frame
+    /// errors of its best fabric over the whole scene; `None` when it would add too little.
+    pub fn next_stage(&self, stage_frames: u32, frame_errors: &[f64]) -> Option<u32> {
+        let followed = frame_errors
+            .iter()
+            .position(|e| e.is_nan() || *e > self.lost_error)
+            .unwrap_or(frame_errors.len()) as u32;
+        (f64::from(followed) >= self.growth * f64::from(stage_frames)).then_some(followed)
+    }
+}
+
+impl Default for Continuation {
+    fn default() -> Self {
+        Continuation {
+            first_frames: 40,
+            lost_error: 0.05,
+            growth: 1.25,
+        }
+    }
 }
 
 /// Settings of the per-frame search.
@@ -67,6 +107,7 @@ impl Default for FitConfig {
             inner: InnerConfig::default(),
             early_abandon: true,
             frames: None,
+            continuation: Some(Continuation::default()),
         }
     }
 }

@@ -8,13 +8,15 @@ use clothfit_cloth::pipeline::Observations;
 use clothfit_cloth::scene::{InitialPose, Scene, SceneData};
 
 use crate::apps::{
-    Apps, AppsError, EvalOutcome, Evaluator, HistoryEntry, Problem, Progress, Variable,
+    Apps, AppsConfig, AppsError, AppsResult, EvalOutcome, Evaluator, HistoryEntry, Problem,
+    Progress, Variable,
 };
 
 use super::inner_fit::{replay, InnerFit};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 use super::trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::FitConfig;
+use tracing::info;
 
 /// Frames the inner fit runs to choose between poses that frame 0 cannot tell apart.
 const POSE_TRIAL_FRAMES: u32 = 10;
@@ -163,57 +165,110 @@ async fn fit_async(
         });
     }
 
-    // The incumbent's error, as the outer search last reported it: a wave's evaluations all
-    // see the same bound, so abandonment does not depend on timing.
-    let incumbent = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
-    let objective = OuterObjective {
-        runner,
-        fabric_at: &fabric_at,
-        pose,
-        frames,
-        early_abandon: config.early_abandon,
-        incumbent: Arc::clone(&incumbent),
-        cancel: Arc::clone(&cancel),
-        tally: Mutex::new(Tally::default()),
-    };
-    let mut progress = progress;
-    let mut search = Apps::new(Problem::new(variables)?, config.outer.clone())?.with_progress({
-        let incumbent = Arc::clone(&incumbent);
-        move |p: &Progress| {
-            if let Some(best) = p.best_value {
-                incumbent.store(best.to_bits(), Ordering::Relaxed);
-            }
-            progress(p);
+    // Continuation over frames: the first stage searches a prefix of the scene; each later
+    // stage extends it to the frames the last stage's best fabric still follows, starting
+    // there with shorter steps. A fabric fitted to frames the inner fit has lost is fitted
+    // to noise, so frames are added only as the fit can follow them.
+    let progress = Arc::new(Mutex::new(progress));
+    let mut x: Vec<f64> = variables.iter().filter_map(|v| v.start).collect();
+    let mut stage_frames = config
+        .continuation
+        .as_ref()
+        .map_or(frames, |c| c.first_frames.clamp(1, frames));
+    let mut best: Option<(Fabric, TrialOutcome)> = None;
+    let mut failure = None;
+    let (mut outer_evaluations, mut abandoned) = (0, 0);
+    let mut history = Vec::new();
+    for k in 0.. {
+        // The stages share the evaluation budget.
+        let budget = config
+            .outer
+            .max_evaluations
+            .map(|m| m.saturating_sub(outer_evaluations));
+        if budget == Some(0) {
+            break;
         }
-    });
-    let result = search.run(&objective).await;
-    let tally = objective
-        .tally
-        .into_inner()
-        .unwrap_or_else(|p| p.into_inner());
-    let Some((fabric, outcome)) = tally.best else {
-        let reason = match result {
-            Err(e) => e.to_string(),
-            Ok(r) => r
-                .failures
-                .first()
-                .map_or("no evaluation completed".into(), |f| f.reason.clone()),
+        let outer = AppsConfig {
+            initial_step: config.outer.initial_step * 0.5f64.powi(k),
+            max_evaluations: budget,
+            ..config.outer.clone()
         };
+        let stage_variables = variables
+            .iter()
+            .zip(&x)
+            .map(|(v, &s)| v.with_start(s))
+            .collect();
+        let offset = Offset {
+            evaluations: outer_evaluations,
+            elapsed: started.elapsed(),
+        };
+        let stage = OuterStage {
+            runner,
+            fabric_at: &fabric_at,
+            pose,
+            frames: stage_frames,
+            early_abandon: config.early_abandon,
+            cancel: Arc::clone(&cancel),
+        };
+        info!(stage = k, frames = stage_frames, "outer search");
+        let (result, tally) = stage
+            .search(stage_variables, outer, offset, Arc::clone(&progress))
+            .await?;
+        inner_evaluations += tally.inner_evaluations;
+        abandoned += tally.abandoned;
+        match result {
+            Ok(r) => {
+                outer_evaluations += r.evaluations;
+                history.extend(r.history.iter().map(|h| offset.apply(h)));
+                failure = r.failures.first().map(|f| f.reason.clone());
+                if tally.best.is_some() {
+                    x = r.best_x;
+                }
+            }
+            Err(e) => failure = Some(e.to_string()),
+        }
+        let Some((fabric, outcome)) = tally.best else {
+            break;
+        };
+        if stage_frames == frames || cancel.load(Ordering::Relaxed) {
+            best = Some((fabric, outcome));
+            break;
+        }
+        let whole = runner
+            .run(Trial {
+                fabric,
+                pose,
+                frames,
+                abandon_above: None,
+            })
+            .await;
+        inner_evaluations += whole.evaluations;
+        if let Some(reason) = whole.failure.clone() {
+            return Err(FitError::NoCompleteFit { reason });
+        }
+        let next = config
+            .continuation
+            .as_ref()
+            .and_then(|c| c.next_stage(stage_frames, &whole.frame_errors));
+        best = Some((fabric, whole));
+        match next {
+            Some(n) => stage_frames = n,
+            None => break,
+        }
+    }
+    let Some((fabric, outcome)) = best else {
+        let reason = failure.unwrap_or_else(|| "no evaluation completed".into());
         return Err(FitError::NoCompleteFit { reason });
     };
     let best = complete(scene, &observations, &fabric, &pose, outcome)?;
-    let (outer_evaluations, history) = match &result {
-        Ok(r) => (r.evaluations, r.history.clone()),
-        Err(_) => (0, Vec::new()),
-    };
     Ok(FitOutcome {
         fabric,
         pose,
         pose_estimate,
         best,
         outer_evaluations,
-        abandoned: tally.abandoned,
-        inner_evaluations: inner_evaluations + tally.inner_evaluations,
+        abandoned,
+        inner_evaluations,
         history,
         wall: started.elapsed(),
         cancelled: cancel.load(Ordering::Relaxed),
@@ -250,7 +305,7 @@ fn complete(
     })
 }
 
-/// What the outer evaluations have found, beside the search's own record.
+/// What the outer evaluations of one stage have found, beside the search's own record.
 #[derive(Default)]
 struct Tally {
     best: Option<(Fabric, TrialOutcome)>,
@@ -258,15 +313,82 @@ struct Tally {
     inner_evaluations: u64,
 }
 
-/// The outer objective: a fabric's error is its trial's total error.
-struct OuterObjective<'a, R, F> {
+/// Where a stage's own counts start in the whole fit's.
+#[derive(Clone, Copy)]
+struct Offset {
+    evaluations: u64,
+    elapsed: Duration,
+}
+
+impl Offset {
+    fn apply(&self, h: &HistoryEntry) -> HistoryEntry {
+        HistoryEntry {
+            evaluation: h.evaluation + self.evaluations,
+            elapsed: h.elapsed + self.elapsed,
+            best_value: h.best_value,
+        }
+    }
+}
+
+/// One stage of the outer search: the free fabric parameters fitted to the first `frames`.
+struct OuterStage<'a, R, F> {
     runner: &'a R,
     fabric_at: &'a F,
     pose: Pose,
     frames: u32,
     early_abandon: bool,
-    incumbent: Arc<AtomicU64>,
     cancel: Arc<AtomicBool>,
+}
+
+impl<R, F> OuterStage<'_, R, F>
+where
+    R: TrialRunner,
+    F: Fn(&[f64]) -> Fabric + Sync,
+{
+    /// Runs the stage's search; `progress` sees its reports with the whole fit's counts.
+    async fn search<P>(
+        self,
+        variables: Vec<Variable>,
+        config: AppsConfig,
+        offset: Offset,
+        progress: Arc<Mutex<P>>,
+    ) -> Result<(Result<AppsResult, AppsError>, Tally), FitError>
+    where
+        P: FnMut(&Progress) + Send + 'static,
+    {
+        // The incumbent's error, as the search last reported it: a wave's evaluations all
+        // see the same bound, so abandonment does not depend on timing.
+        let incumbent = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
+        let objective = OuterObjective {
+            stage: self,
+            incumbent: Arc::clone(&incumbent),
+            tally: Mutex::new(Tally::default()),
+        };
+        let mut search =
+            Apps::new(Problem::new(variables)?, config)?.with_progress(move |p: &Progress| {
+                if let Some(best) = p.best_value {
+                    incumbent.store(best.to_bits(), Ordering::Relaxed);
+                }
+                let whole = Progress {
+                    evaluations: p.evaluations + offset.evaluations,
+                    elapsed: p.elapsed + offset.elapsed,
+                    ..p.clone()
+                };
+                (progress.lock().unwrap_or_else(|e| e.into_inner()))(&whole);
+            });
+        let result = search.run(&objective).await;
+        let tally = objective
+            .tally
+            .into_inner()
+            .unwrap_or_else(|p| p.into_inner());
+        Ok((result, tally))
+    }
+}
+
+/// The outer objective: a fabric's error is its trial's total error.
+struct OuterObjective<'a, R, F> {
+    stage: OuterStage<'a, R, F>,
+    incumbent: Arc<AtomicU64>,
     tally: Mutex<Tally>,
 }
 
@@ -276,23 +398,24 @@ where
     F: Fn(&[f64]) -> Fabric + Sync,
 {
     fn evaluate(&self, x: &[f64]) -> impl Future<Output = EvalOutcome> + Send {
+        let stage = &self.stage;
         // Read now, when the search asks, not when the trial starts: the bound must not
         // depend on how soon a worker is free.
-        let bound = self
+        let bound = stage
             .early_abandon
             .then(|| f64::from_bits(self.incumbent.load(Ordering::Relaxed)));
-        let fabric = (self.fabric_at)(x);
+        let fabric = (stage.fabric_at)(x);
         let trial = Trial {
             fabric,
-            pose: self.pose,
-            frames: self.frames,
+            pose: stage.pose,
+            frames: stage.frames,
             abandon_above: bound,
         };
         async move {
-            if self.cancel.load(Ordering::Relaxed) {
+            if stage.cancel.load(Ordering::Relaxed) {
                 return EvalOutcome::failed("cancelled");
             }
-            let outcome = self.runner.run(trial).await;
+            let outcome = stage.runner.run(trial).await;
             let mut tally = self.tally.lock().unwrap_or_else(|p| p.into_inner());
             tally.inner_evaluations += outcome.evaluations;
             if let Some(reason) = &outcome.failure {
@@ -312,5 +435,118 @@ where
             }
             EvalOutcome::Value(total)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fit::Continuation;
+    use clothfit_cloth::math::Vec3;
+    use clothfit_cloth::model::FabricParam;
+    use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+
+    const FRAMES: u32 = 60;
+    /// Frames the stand-in fit follows; after them every fabric loses the cloth.
+    const FOLLOWED: u32 = 30;
+
+    /// A stand-in inner fit: its frames up to `FOLLOWED` score the distance of the fabric
+    /// from stretch 800, bend 0.02 (in decades); the later ones are lost, and score best
+    /// with the stiffest fabric, as a lost fit that happens to land near the cloth does.
+    struct LostTail {
+        rest: Vec<Vec3>,
+    }
+
+    impl TrialRunner for LostTail {
+        fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
+            let f = trial.fabric;
+            let near = (f.stretch / 800.0).log10().powi(2) + (f.bend / 0.02).log10().powi(2);
+            let frame_errors: Vec<f64> = (0..trial.frames)
+                .map(|frame| {
+                    if frame < FOLLOWED {
+                        0.001 + 0.01 * near
+                    } else {
+                        0.1 + 0.05 * (5000.0 / f.stretch).log10()
+                    }
+                })
+                .collect();
+            std::future::ready(TrialOutcome {
+                total_error: frame_errors.iter().sum(),
+                driven: vec![self.rest.clone(); frame_errors.len()],
+                frame_errors,
+                evaluations: u64::from(trial.frames),
+                abandoned_at: None,
+                failure: None,
+            })
+        }
+    }
+
+    fn fit_with(continuation: Option<Continuation>) -> FitOutcome {
+        let params = LiftCornerParams {
+            resolution: 4,
+            frames: FRAMES,
+            image_size: (64, 48),
+            ..Default::default()
+        };
+        let (data, _) = lift_corner(&params)
+            .unwrap()
+            .render(&Pose::default())
+            .unwrap();
+        let flat = data.scene.grid.flat_positions(&Pose::default());
+        let rest = data
+            .scene
+            .driven
+            .iter()
+            .map(|d| flat[data.scene.grid.index(d.particle.0, d.particle.1)])
+            .collect();
+        let config = FitConfig {
+            continuation,
+            outer: AppsConfig {
+                max_evaluations: Some(200),
+                step_tolerance: 0.005,
+                ..FitConfig::default().outer
+            },
+            ..FitConfig::default()
+        };
+        let outcome = fit(
+            &data,
+            &config,
+            &LostTail { rest },
+            |_: &Progress| {},
+            Arc::new(AtomicBool::new(false)),
+        )
+        .unwrap();
+        assert_eq!(outcome.best.frame_errors.len(), FRAMES as usize);
+        outcome
+    }
+
+    #[test]
+    fn continuation_fits_the_fabric_to_the_frames_the_fit_follows() {
+        let staged = fit_with(Some(Continuation {
+            first_frames: 20,
+            ..Continuation::default()
+        }));
+        let stretch = staged.fabric.get(FabricParam::Stretch);
+        let bend = staged.fabric.get(FabricParam::Bend);
+        assert!((stretch / 800.0 - 1.0).abs() < 0.05, "stretch {stretch}");
+        assert!((bend / 0.02 - 1.0).abs() < 0.05, "bend {bend}");
+
+        // Fitted to every frame at once, the lost frames pull the fabric away.
+        let whole = fit_with(None);
+        let stretch = whole.fabric.get(FabricParam::Stretch);
+        assert!(stretch > 1600.0, "stretch {stretch}");
+    }
+
+    #[test]
+    fn a_stage_grows_to_the_frames_the_best_fabric_follows() {
+        let c = Continuation::default();
+        let mut errors = vec![0.01; 60];
+        errors.extend([0.2; 40]);
+        assert_eq!(c.next_stage(40, &errors), Some(60));
+        // 60 frames is not enough growth over 50.
+        assert_eq!(c.next_stage(50, &errors), None);
+        errors[45] = f64::NAN;
+        assert_eq!(c.next_stage(30, &errors), Some(45));
+        assert_eq!(c.next_stage(40, &[0.01; 100]), Some(100));
     }
 }

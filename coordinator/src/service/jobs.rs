@@ -489,6 +489,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(d) = o.deterministic {
         config.outer.deterministic = d;
     }
+    if o.continuation == Some(false) {
+        config.continuation = None;
+    }
     config
 }
 
