@@ -116,6 +116,13 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             },
         },
         Variant {
+            name: "no continuation",
+            config: FitConfig {
+                continuation: None,
+                ..base.clone()
+            },
+        },
+        Variant {
             name: "no look-ahead",
             config: FitConfig {
                 inner: InnerConfig {
