@@ -38,12 +38,14 @@ pub struct Continuation {
 impl Continuation {
     /// The frames of the stage after one of `stage_frames` frames, given the per-frame
     /// errors of its best fabric over the whole scene; `None` when it would add too little.
+    /// A next stage is always longer, so the stages end whatever `growth` is.
     pub fn next_stage(&self, stage_frames: u32, frame_errors: &[f64]) -> Option<u32> {
         let followed = frame_errors
             .iter()
             .position(|e| e.is_nan() || *e > self.lost_error)
             .unwrap_or(frame_errors.len()) as u32;
-        (f64::from(followed) >= self.growth * f64::from(stage_frames)).then_some(followed)
+        let grows = f64::from(followed) >= self.growth * f64::from(stage_frames);
+        (grows && followed > stage_frames).then_some(followed)
     }
 }
 

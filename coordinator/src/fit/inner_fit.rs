@@ -439,7 +439,6 @@ fn to_points(x: &[f64]) -> Vec<Vec3> {
 mod tests {
     use super::super::StepValue;
     use super::*;
-    use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 
     /// The corner moves 1 cm a frame and the cameras see it up to frame `BLIND_FROM`; after
     /// that every trial scores the same.
@@ -484,21 +483,15 @@ mod tests {
 
     /// Runs a 20-frame inner fit of a small lift-corner scene with `steps`.
     fn fit_with(steps: &impl FrameStepper) -> (Scene, InnerFit) {
-        let params = LiftCornerParams {
-            resolution: 4,
-            frames: 20,
-            image_size: (64, 48),
-            ..Default::default()
-        };
-        let synth = lift_corner(&params).unwrap();
-        let (data, _) = synth.render(&Pose::default()).unwrap();
+        let frames = 20;
+        let data = super::super::small_lift_corner(frames);
         let observations = Arc::new(Observations::new(&data));
         let fit = futures::executor::block_on(fit_frames_with(
             steps,
             &data.scene,
             &observations,
             &Pose::default(),
-            params.frames,
+            frames,
             &InnerConfig::default(),
             None,
             &AtomicBool::new(false),

@@ -15,3 +15,21 @@ pub use inner_fit::{fit_frames, fit_frames_with, replay, InnerFit};
 pub use pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 pub use trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
 pub use two_layer::{fabric_at, fit, fit_local, FitError, FitOutcome};
+
+/// A small rendered lift-corner scene (4×4 particles, 64×48 images) for the fit's unit tests.
+#[cfg(test)]
+fn small_lift_corner(frames: u32) -> clothfit_cloth::scene::SceneData {
+    use clothfit_cloth::model::Pose;
+    use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
+    let params = LiftCornerParams {
+        resolution: 4,
+        frames,
+        image_size: (64, 48),
+        ..Default::default()
+    };
+    let (data, _) = lift_corner(&params)
+        .unwrap()
+        .render(&Pose::default())
+        .unwrap();
+    data
+}

@@ -444,7 +444,6 @@ mod tests {
     use crate::fit::Continuation;
     use clothfit_cloth::math::Vec3;
     use clothfit_cloth::model::FabricParam;
-    use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 
     const FRAMES: u32 = 60;
     /// Frames the stand-in fit follows; after them every fabric loses the cloth.
@@ -482,16 +481,7 @@ mod tests {
     }
 
     fn fit_with(continuation: Option<Continuation>) -> FitOutcome {
-        let params = LiftCornerParams {
-            resolution: 4,
-            frames: FRAMES,
-            image_size: (64, 48),
-            ..Default::default()
-        };
-        let (data, _) = lift_corner(&params)
-            .unwrap()
-            .render(&Pose::default())
-            .unwrap();
+        let data = super::super::small_lift_corner(FRAMES);
         let flat = data.scene.grid.flat_positions(&Pose::default());
         let rest = data
             .scene
@@ -548,5 +538,8 @@ mod tests {
         errors[45] = f64::NAN;
         assert_eq!(c.next_stage(30, &errors), Some(45));
         assert_eq!(c.next_stage(40, &[0.01; 100]), Some(100));
+        // However small the growth asked for, a stage never repeats.
+        let any = Continuation { growth: 0.5, ..c };
+        assert_eq!(any.next_stage(60, &errors), None);
     }
 }
