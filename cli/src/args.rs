@@ -377,6 +377,10 @@ pub struct FitArgs {
     /// Start each frame's search where the points are, not where their motion predicts.
     #[arg(long)]
     pub no_warm_start: bool,
+    /// Start each frame's search with a step sized by how far the last frame's search
+    /// corrected its prediction, instead of the full first step.
+    #[arg(long)]
+    pub adaptive_step: bool,
     /// Send each fabric candidate to one worker as a whole inner fit, instead of running the
     /// inner fit here and each frame's trials through the worker pool.
     #[arg(long)]

@@ -129,6 +129,7 @@ fn step_evaluation(scene_id: &str) -> pb::EvaluateRequest {
         targets,
         lookahead: Vec::new(),
         keep_state: true,
+        lookahead_bound: None,
     });
     request
 }
@@ -825,6 +826,17 @@ async fn step_with_a_nan_target_names_the_target() {
         nan,
         Code::InvalidArgument,
         &["candidates[0].step.targets[0].y"],
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn step_with_a_nan_lookahead_bound_names_the_bound() {
+    let nan = |s: &mut pb::FrameStep| s.lookahead_bound = Some(f64::NAN);
+    worker_rejects_step(
+        nan,
+        Code::InvalidArgument,
+        &["candidates[0].step.lookahead_bound", "NaN"],
     )
     .await;
 }

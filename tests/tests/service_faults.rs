@@ -35,6 +35,7 @@ fn options() -> pb::JobOptions {
         deterministic: None,
         frame_steps: None,
         continuation: None,
+        adaptive_step: None,
     }
 }
 

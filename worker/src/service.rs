@@ -259,6 +259,7 @@ fn step_here(
         start,
         &step.targets,
         step.lookahead.as_deref(),
+        step.lookahead_bound,
         step.keep_state,
     );
     cache.put_back(key, evaluator);

@@ -116,6 +116,16 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             },
         },
         Variant {
+            name: "adaptive step",
+            config: FitConfig {
+                inner: InnerConfig {
+                    adaptive_step: true,
+                    ..base.inner.clone()
+                },
+                ..base.clone()
+            },
+        },
+        Variant {
             name: "no continuation",
             config: FitConfig {
                 continuation: None,
@@ -190,9 +200,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         ));
     }
     write_csv(args.csv.as_deref(), &csv)?;
-    println!(
-        "ms/inn: wall time × threads per one-frame simulation (a look-ahead evaluation runs two)"
-    );
+    println!("ms/inn: wall time × threads per one-frame simulation, look-ahead frames included");
     Ok(())
 }
 

@@ -33,6 +33,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             deterministic: None,
             frame_steps: Some(!args.whole_trials),
             continuation: Some(!args.no_continuation),
+            adaptive_step: Some(args.adaptive_step),
         },
     )?;
     let result = runtime()?.block_on(async {

@@ -93,6 +93,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             deterministic: None,
             frame_steps: Some(!args.whole_trials),
             continuation: Some(!args.no_continuation),
+            adaptive_step: None,
         },
     )?;
     runtime()?.block_on(async {

@@ -66,6 +66,12 @@ pub struct InnerConfig {
     pub radius: f64,
     /// First step, m. Default 0.015: the motion's prediction is usually this close.
     pub initial_step: f64,
+    /// Start each frame's search with twice the step by which the last frame's search
+    /// corrected its prediction (at least twice the tolerance, at most `initial_step`), so
+    /// that a well-predicted motion skips the coarse steps. Default off: it saved a quarter of
+    /// the time of an inner fit over the lift-corner clip, but in a short fit with a small
+    /// budget it left the outer search at its start value (see the README).
+    pub adaptive_step: bool,
     /// Step tolerance, m: the search stops below it. Default 0.002 (under a pixel at 2 m).
     pub tolerance: f64,
     /// Most simulations per frame. Default 300.
@@ -87,6 +93,7 @@ impl Default for InnerConfig {
         InnerConfig {
             radius: 0.25,
             initial_step: 0.015,
+            adaptive_step: false,
             tolerance: 0.002,
             max_evaluations: 300,
             warm_start: true,

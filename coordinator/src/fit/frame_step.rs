@@ -36,6 +36,9 @@ pub struct FrameStep {
     pub targets: Vec<Vec3>,
     /// Also simulate and score frame + 1 from the reached state with the driven points here.
     pub lookahead: Option<Vec<Vec3>>,
+    /// Skip the look-ahead when the step's own error is at least this: the search's best
+    /// scores lower, so the trial loses whatever the next frame adds.
+    pub lookahead_bound: Option<f64>,
     /// Return the reached state.
     pub keep_state: bool,
 }
@@ -45,7 +48,7 @@ pub struct FrameStep {
 pub struct StepValue {
     /// Fit error at the step's frame.
     pub error: f64,
-    /// Fit error at the next frame, when a look-ahead was asked for.
+    /// Fit error at the next frame, when a look-ahead was asked for and not skipped.
     pub lookahead_error: Option<f64>,
     /// The reached state, when asked for.
     pub reached: Option<ClothState>,
@@ -64,13 +67,15 @@ pub fn run_step(
     start: &ClothState,
     targets: &[Vec3],
     lookahead: Option<&[Vec3]>,
+    lookahead_bound: Option<f64>,
     keep_state: bool,
 ) -> Result<StepValue, String> {
     let error = evaluator
         .evaluate(frame, start, targets)
         .map_err(|e| e.to_string())?;
     let reached = keep_state.then(|| evaluator.state().clone());
-    let lookahead_error = match lookahead {
+    let lost = lookahead_bound.is_some_and(|bound| error >= bound);
+    let lookahead_error = match lookahead.filter(|_| !lost) {
         Some(next) => {
             let reached = evaluator.state().clone();
             Some(
@@ -121,6 +126,7 @@ impl FrameStepper for LocalSteps {
             &step.start.state,
             &step.targets,
             step.lookahead.as_deref(),
+            step.lookahead_bound,
             step.keep_state,
         ))
     }

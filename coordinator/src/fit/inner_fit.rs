@@ -1,5 +1,5 @@
 use std::future::Future;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use clothfit_cloth::camera::Camera;
@@ -10,7 +10,7 @@ use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::pipeline::{FrameEvaluator, FrameScorer, Observations};
 use clothfit_cloth::scene::Scene;
 
-use crate::apps::{Apps, AppsConfig, EvalOutcome, Evaluator, Problem, Variable};
+use crate::apps::{Apps, AppsConfig, EvalOutcome, Evaluator, Problem, Progress, Variable};
 
 use super::frame_step::{FrameStep, FrameStepper, LocalSteps, StartState};
 use super::InnerConfig;
@@ -96,6 +96,7 @@ pub async fn fit_frames_with(
     };
     let workspace = Workspace::of(scene, &start.positions);
     let mut state = StartState::new(start);
+    let mut first_step = config.initial_step;
     for frame in 1..frames {
         if cancel.load(Ordering::Relaxed) {
             fit.abandoned_at = Some(frame);
@@ -118,6 +119,7 @@ pub async fn fit_frames_with(
                 lookahead,
                 workspace: &workspace,
                 inside: &inside,
+                first_step,
             },
             config,
         )
@@ -128,6 +130,9 @@ pub async fn fit_frames_with(
             fit.total_error = f64::INFINITY;
             return fit;
         };
+        if config.adaptive_step {
+            first_step = next_first_step(&predicted, &targets, config);
+        }
         if outcome.blind {
             // No trial changed what the cameras see (the simulated cloth is out of their
             // view): the prediction would coast on, ever faster, so the points stay put.
@@ -143,6 +148,7 @@ pub async fn fit_frames_with(
                 start: Arc::clone(&state),
                 targets: targets.clone(),
                 lookahead: None,
+                lookahead_bound: None,
                 keep_state: true,
             })
             .await;
@@ -245,6 +251,8 @@ struct FrameContext<'a> {
     workspace: &'a Workspace<'a>,
     /// Which driven points were inside the workspace at the previous frame.
     inside: &'a [bool],
+    /// The search's first step, m.
+    first_step: f64,
 }
 
 struct FrameOutcome {
@@ -287,14 +295,22 @@ async fn fit_one_frame(
         reason,
     };
     let apps = AppsConfig {
-        initial_step: config.initial_step / range,
+        initial_step: context.first_step / range,
         step_tolerance: config.tolerance / range,
         max_evaluations: Some(config.max_evaluations),
         deterministic: true,
         ..AppsConfig::default()
     };
+    // The search's best value as it last reported it: every trial of a wave sees the same
+    // one, so which look-aheads are skipped does not depend on timing.
+    let incumbent = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
+    let reported = Arc::clone(&incumbent);
     let search = match Problem::new(variables).and_then(|p| Apps::new(p, apps)) {
-        Ok(s) => s,
+        Ok(s) => s.with_progress(move |p: &Progress| {
+            if let Some(best) = p.best_value {
+                reported.store(best.to_bits(), Ordering::Relaxed);
+            }
+        }),
         Err(e) => return failed(e.to_string()),
     };
     let objective = FrameObjective {
@@ -311,13 +327,15 @@ async fn fit_one_frame(
         },
         workspace: context.workspace,
         inside: context.inside,
+        incumbent,
         seen: Mutex::new((f64::INFINITY, f64::NEG_INFINITY, 0)),
+        simulations: AtomicU64::new(0),
     };
     let mut search = search;
     match search.run(&objective).await {
         Ok(r) => FrameOutcome {
             best: Some((to_points(&r.best_x), r.best_value)),
-            evaluations: r.evaluations,
+            evaluations: objective.simulations.load(Ordering::Relaxed),
             blind: objective.is_flat(),
             reason: String::new(),
         },
@@ -340,8 +358,13 @@ struct FrameObjective<'a, S> {
     /// Which driven points were inside the workspace at the previous frame: those may not
     /// leave it.
     inside: &'a [bool],
-    /// The lowest and highest silhouette terms scored so far, and how many.
+    /// The search's best value (as `f64` bits): a trial whose own frame scores at least this
+    /// cannot win, so its look-ahead is skipped and the frame's error stands as its value.
+    incumbent: Arc<AtomicU64>,
+    /// The lowest and highest silhouette terms of complete trials so far, and how many.
     seen: Mutex<(f64, f64, u64)>,
+    /// One-frame simulations run.
+    simulations: AtomicU64,
 }
 
 impl<S> FrameObjective<'_, S> {
@@ -385,12 +408,19 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
                 .map(|(p, q)| p + (p - q))
                 .collect()
         });
+        // Read now, when the search asks: the bound must not depend on how soon a worker is
+        // free. Only values that cannot succeed are cut short, so the search is unchanged.
+        let lookahead_bound = next
+            .is_some()
+            .then(|| f64::from_bits(self.incumbent.load(Ordering::Relaxed)))
+            .filter(|bound| bound.is_finite());
         let step = self.workspace.keeps(self.inside, &targets).then(|| {
             self.steps.step(FrameStep {
                 frame: self.frame,
                 start: Arc::clone(self.start),
                 targets,
                 lookahead: next,
+                lookahead_bound,
                 keep_state: false,
             })
         });
@@ -404,16 +434,39 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
                 Err(reason) => return EvalOutcome::failed(reason),
             };
             let mut silhouettes = value.error;
-            if let Some(next_error) = value.lookahead_error {
-                silhouettes += lookahead * next_error;
+            let simulated = 1 + u64::from(value.lookahead_error.is_some());
+            self.simulations.fetch_add(simulated, Ordering::Relaxed);
+            match value.lookahead_error {
+                Some(next_error) => {
+                    silhouettes += lookahead * next_error;
+                    self.record(silhouettes);
+                }
+                // Skipped or not asked for: complete only without a look-ahead term.
+                None if lookahead == 0.0 => self.record(silhouettes),
+                None => {}
             }
-            self.record(silhouettes);
             EvalOutcome::Value(match acceleration {
                 Some(acc) => silhouettes + smoothness * acc,
                 None => silhouettes,
             })
         }
     }
+}
+
+/// The first step of the next frame's search: twice how far this frame's search moved the
+/// points from their prediction, within [2 × tolerance, `initial_step`]. A motion the
+/// prediction follows needs only the fine steps; a turn of the hand gets the full first step
+/// back a frame later.
+fn next_first_step(predicted: &[Vec3], found: &[Vec3], config: &InnerConfig) -> f64 {
+    let moved = predicted
+        .iter()
+        .zip(found)
+        .map(|(p, q)| (p - q).amax())
+        .fold(0.0, f64::max);
+    (2.0 * moved).clamp(
+        2.0 * config.tolerance,
+        config.initial_step.max(2.0 * config.tolerance),
+    )
 }
 
 /// Where the driven points should be next: constant velocity from the last two frames.
@@ -437,6 +490,8 @@ fn to_points(x: &[f64]) -> Vec<Vec3> {
 
 #[cfg(test)]
 mod tests {
+    use clothfit_cloth::scene::SceneData;
+
     use super::super::StepValue;
     use super::*;
 
@@ -481,28 +536,65 @@ mod tests {
         }
     }
 
-    /// Runs a 20-frame inner fit of a small lift-corner scene with `steps`.
-    fn fit_with(steps: &impl FrameStepper) -> (Scene, InnerFit) {
-        let frames = 20;
-        let data = super::super::small_lift_corner(frames);
-        let observations = Arc::new(Observations::new(&data));
+    /// Every frame scores the corner's squared distance from `truth`: a steady motion the
+    /// constant-velocity prediction follows exactly.
+    struct Glide;
+
+    impl FrameStepper for Glide {
+        fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
+            let error = |frame: u32, at: &[Vec3]| (at[0] - truth(frame)).norm_squared();
+            std::future::ready(Ok(StepValue {
+                error: error(step.frame, &step.targets),
+                lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
+                reached: step.keep_state.then(|| step.start.state.clone()),
+            }))
+        }
+    }
+
+    /// Asks for every look-ahead, whatever bound the search sets.
+    struct EveryLookahead(LocalSteps);
+
+    impl FrameStepper for EveryLookahead {
+        fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
+            self.0.step(FrameStep {
+                lookahead_bound: None,
+                ..step
+            })
+        }
+    }
+
+    /// Runs a `frames`-frame inner fit of `data` with `steps`.
+    fn fit_data(
+        steps: &impl FrameStepper,
+        data: &SceneData,
+        frames: u32,
+        config: &InnerConfig,
+    ) -> InnerFit {
         let fit = futures::executor::block_on(fit_frames_with(
             steps,
             &data.scene,
-            &observations,
+            &Arc::new(Observations::new(data)),
             &Pose::default(),
             frames,
-            &InnerConfig::default(),
+            config,
             None,
             &AtomicBool::new(false),
         ));
         assert!(fit.failure.is_none(), "{:?}", fit.failure);
+        fit
+    }
+
+    /// Runs a 20-frame inner fit of a small lift-corner scene with `steps`.
+    fn fit_with(steps: &impl FrameStepper, config: &InnerConfig) -> (Scene, InnerFit) {
+        let frames = 20;
+        let data = super::super::small_lift_corner(frames);
+        let fit = fit_data(steps, &data, frames, config);
         (data.scene, fit)
     }
 
     #[test]
     fn driven_points_do_not_leave_the_workspace() {
-        let (scene, fit) = fit_with(&Lure);
+        let (scene, fit) = fit_with(&Lure, &InnerConfig::default());
         let workspace = Workspace::of(&scene, &scene.grid.flat_positions(&Pose::default()));
         let furthest = fit.driven.iter().map(|d| d[0].x).fold(0.0, f64::max);
         assert!(furthest > 1.0, "the corner went only {furthest} m");
@@ -517,12 +609,72 @@ mod tests {
 
     #[test]
     fn driven_points_hold_still_once_the_cameras_cannot_see_them_move() {
-        let (_, fit) = fit_with(&FadingView);
+        let (_, fit) = fit_with(&FadingView, &InnerConfig::default());
         let last_seen = (BLIND_FROM - 1) as usize;
         let off = (fit.driven[last_seen][0] - truth(BLIND_FROM - 1)).norm();
         assert!(off < 0.003, "frame {last_seen} is {off} m off");
         for (frame, driven) in fit.driven.iter().enumerate().skip(last_seen) {
             assert_eq!(driven, &fit.driven[last_seen], "frame {frame}");
         }
+    }
+
+    #[test]
+    fn skipped_look_aheads_leave_the_fit_unchanged() {
+        let frames = 20;
+        let data = super::super::small_lift_corner(frames);
+        let steps = || {
+            let observations = Arc::new(Observations::new(&data));
+            LocalSteps::new(
+                &data.scene,
+                &data.scene.fabric,
+                &Pose::default(),
+                &observations,
+            )
+        };
+        let config = InnerConfig::default();
+        let bounded = fit_data(&steps(), &data, frames, &config);
+        let whole = fit_data(&EveryLookahead(steps()), &data, frames, &config);
+        assert_eq!(bounded.driven, whole.driven);
+        assert_eq!(bounded.frame_errors, whole.frame_errors);
+        assert!(
+            bounded.evaluations < whole.evaluations,
+            "{} simulations with the bound, {} without",
+            bounded.evaluations,
+            whole.evaluations
+        );
+    }
+
+    #[test]
+    fn a_predicted_motion_skips_the_coarse_steps() {
+        let adaptive = InnerConfig {
+            adaptive_step: true,
+            ..InnerConfig::default()
+        };
+        let (_, adaptive) = fit_with(&Glide, &adaptive);
+        let (_, full) = fit_with(&Glide, &InnerConfig::default());
+        for (frame, driven) in adaptive.driven.iter().enumerate() {
+            let off = (driven[0] - truth(frame as u32)).norm();
+            assert!(off < 0.003, "frame {frame} is {off} m off");
+        }
+        assert!(
+            adaptive.evaluations < full.evaluations,
+            "{} simulations with the adaptive step, {} with the full one",
+            adaptive.evaluations,
+            full.evaluations
+        );
+    }
+
+    #[test]
+    fn the_first_step_follows_the_last_correction_within_its_bounds() {
+        let config = InnerConfig {
+            adaptive_step: true,
+            ..InnerConfig::default()
+        };
+        let at = |x: f64| vec![Vec3::new(x, 0.0, 0.0)];
+        let step = |moved: f64| next_first_step(&at(0.0), &at(moved), &config);
+        assert_eq!(step(0.0), 2.0 * config.tolerance);
+        assert_eq!(step(0.003), 0.006);
+        assert_eq!(step(-0.003), 0.006);
+        assert_eq!(step(0.05), config.initial_step);
     }
 }

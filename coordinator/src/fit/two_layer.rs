@@ -4,7 +4,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_cloth::pipeline::Observations;
+use clothfit_cloth::pipeline::{FrameScorer, Observations};
 use clothfit_cloth::scene::{InitialPose, Scene, SceneData};
 
 use crate::apps::{
@@ -18,8 +18,14 @@ use super::trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::FitConfig;
 use tracing::info;
 
-/// Frames the inner fit runs to choose between poses that frame 0 cannot tell apart.
+/// Fewest frames the inner fit runs to choose between poses that frame 0 cannot tell apart.
 const POSE_TRIAL_FRAMES: u32 = 10;
+
+/// How far the observed silhouettes must have moved from the resting cloth's (fit error of
+/// the flat cloth) before the pose trials stop: about 5 % of each of two fit cameras'
+/// silhouettes. A pose whose driven points are elsewhere cannot follow that motion, so the
+/// trials' errors differ by about as much.
+const POSE_MOTION_ERROR: f64 = 0.1;
 
 /// Why a fit failed.
 #[derive(Debug, thiserror::Error)]
@@ -104,11 +110,17 @@ async fn fit_async(
             let estimate = estimate_pose(scene, &observations, &PoseSearchConfig::default());
             // Frame 0 cannot tell symmetric poses apart; the first frames of motion can.
             let candidates = symmetric_poses(scene, &estimate.pose);
+            let trial_frames = pose_trial_frames(scene, &observations, &estimate.pose, frames);
+            info!(
+                poses = candidates.len(),
+                frames = trial_frames,
+                "choosing the first pose"
+            );
             let trials = candidates.iter().map(|p| {
                 runner.run(Trial {
                     fabric: scene.fabric,
                     pose: *p,
-                    frames: frames.min(POSE_TRIAL_FRAMES),
+                    frames: trial_frames,
                     abandon_above: None,
                 })
             });
@@ -383,6 +395,28 @@ where
             .unwrap_or_else(|p| p.into_inner());
         Ok((result, tally))
     }
+}
+
+/// Frames the pose trials run, out of `frames`: through the first frame whose observed
+/// silhouettes have moved `POSE_MOTION_ERROR` from the cloth resting in `pose` (which is the
+/// same for every symmetric pose), and at least `POSE_TRIAL_FRAMES`. Until the cloth moves,
+/// every pose fits alike and the choice between them would be noise.
+fn pose_trial_frames(
+    scene: &Scene,
+    observations: &Arc<Observations>,
+    pose: &Pose,
+    frames: u32,
+) -> u32 {
+    let resting = scene.grid.flat_positions(pose);
+    let mut scorer = FrameScorer::shared(Arc::clone(observations));
+    let moved = (1..frames).find(|&f| {
+        scorer
+            .fit_error(f, &resting)
+            .map_or(true, |e| e.is_nan() || e >= POSE_MOTION_ERROR)
+    });
+    moved
+        .map_or(frames, |f| f + 1)
+        .clamp(POSE_TRIAL_FRAMES.min(frames), frames)
 }
 
 /// The outer objective: a fabric's error is its trial's total error.

@@ -486,6 +486,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(w) = o.warm_start {
         config.inner.warm_start = w;
     }
+    if let Some(a) = o.adaptive_step {
+        config.inner.adaptive_step = a;
+    }
     if let Some(d) = o.deterministic {
         config.outer.deterministic = d;
     }

@@ -12,6 +12,7 @@ pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
     pb::InnerSettings {
         radius: c.radius,
         initial_step: c.initial_step,
+        adaptive_step: Some(c.adaptive_step),
         tolerance: c.tolerance,
         max_evaluations: c.max_evaluations,
         warm_start: c.warm_start,
@@ -48,6 +49,7 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
     Ok(InnerConfig {
         radius: positive(s.radius, "radius")?,
         initial_step: positive(s.initial_step, "initial_step")?,
+        adaptive_step: s.adaptive_step.unwrap_or(false),
         tolerance: positive(s.tolerance, "tolerance")?,
         max_evaluations: s.max_evaluations,
         warm_start: s.warm_start,
@@ -228,6 +230,7 @@ pub fn step_candidate(
             targets: vec3s(&step.targets),
             lookahead: step.lookahead.as_deref().map(vec3s).unwrap_or_default(),
             keep_state: step.keep_state,
+            lookahead_bound: step.lookahead_bound,
         }),
     }
 }
@@ -243,6 +246,7 @@ pub struct StepInput {
     pub state: Option<ClothState>,
     pub targets: Vec<Vec3>,
     pub lookahead: Option<Vec<Vec3>>,
+    pub lookahead_bound: Option<f64>,
     pub keep_state: bool,
 }
 
@@ -296,6 +300,9 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
     } else {
         Some(points(&step.lookahead, "lookahead").map_err(within)?)
     };
+    if step.lookahead_bound.is_some_and(f64::is_nan) {
+        return Err(within(ConversionError::new("lookahead_bound", "is NaN")));
+    }
     if step.state_id.is_empty() {
         return Err(within(ConversionError::new("state_id", "is empty")));
     }
@@ -322,6 +329,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
         state,
         targets,
         lookahead,
+        lookahead_bound: step.lookahead_bound,
         keep_state: step.keep_state,
     })
 }
