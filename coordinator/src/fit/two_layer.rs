@@ -576,4 +576,23 @@ mod tests {
         let any = Continuation { growth: 0.5, ..c };
         assert_eq!(any.next_stage(60, &errors), None);
     }
+
+    #[test]
+    fn pose_trials_run_until_the_cloth_has_moved() {
+        let frames = 100;
+        let data = super::super::small_lift_corner(frames);
+        let observations = Arc::new(Observations::new(&data));
+        let pose = Pose::default();
+        let trial_frames = |frames| pose_trial_frames(&data.scene, &observations, &pose, frames);
+        let resting = data.scene.grid.flat_positions(&pose);
+        let mut scorer = FrameScorer::shared(Arc::clone(&observations));
+        let mut moved = |frame| scorer.fit_error(frame, &resting).unwrap();
+        let n = trial_frames(frames);
+        assert!(n > POSE_TRIAL_FRAMES && n < frames, "{n} frames");
+        assert!(moved(n - 1) >= POSE_MOTION_ERROR);
+        assert!(moved(n - 2) < POSE_MOTION_ERROR);
+        // A clip that ends before the cloth has moved that far runs whole.
+        assert_eq!(trial_frames(n - 1), n - 1);
+        assert_eq!(trial_frames(5), 5);
+    }
 }
