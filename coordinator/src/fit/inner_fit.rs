@@ -618,6 +618,15 @@ mod tests {
         }
     }
 
+    fn assert_fewer_simulations(with: &InnerFit, without: &InnerFit, saving: &str) {
+        assert!(
+            with.evaluations < without.evaluations,
+            "{} simulations with {saving}, {} without",
+            with.evaluations,
+            without.evaluations
+        );
+    }
+
     #[test]
     fn skipped_look_aheads_leave_the_fit_unchanged() {
         let frames = 20;
@@ -636,12 +645,7 @@ mod tests {
         let whole = fit_data(&EveryLookahead(steps()), &data, frames, &config);
         assert_eq!(bounded.driven, whole.driven);
         assert_eq!(bounded.frame_errors, whole.frame_errors);
-        assert!(
-            bounded.evaluations < whole.evaluations,
-            "{} simulations with the bound, {} without",
-            bounded.evaluations,
-            whole.evaluations
-        );
+        assert_fewer_simulations(&bounded, &whole, "the look-ahead bound");
     }
 
     #[test]
@@ -656,12 +660,7 @@ mod tests {
             let off = (driven[0] - truth(frame as u32)).norm();
             assert!(off < 0.003, "frame {frame} is {off} m off");
         }
-        assert!(
-            adaptive.evaluations < full.evaluations,
-            "{} simulations with the adaptive step, {} with the full one",
-            adaptive.evaluations,
-            full.evaluations
-        );
+        assert_fewer_simulations(&adaptive, &full, "the adaptive step");
     }
 
     #[test]
