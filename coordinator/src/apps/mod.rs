@@ -51,7 +51,7 @@ pub use inline_evaluator::InlineEvaluator;
 pub use local_evaluator::LocalEvaluator;
 pub use optimizer::Apps;
 pub use problem::Problem;
-pub use progress::Progress;
+pub use progress::{Incumbent, Progress};
 pub use stop_reason::StopReason;
 pub use variable::Variable;
 pub use worker_pool::WorkerPool;

@@ -10,7 +10,9 @@ use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::pipeline::{FrameEvaluator, FrameScorer, Observations};
 use clothfit_cloth::scene::Scene;
 
-use crate::apps::{Apps, AppsConfig, EvalOutcome, Evaluator, Problem, Progress, Variable};
+use crate::apps::{
+    Apps, AppsConfig, EvalOutcome, Evaluator, Incumbent, Problem, Progress, Variable,
+};
 
 use super::frame_step::{FrameStep, FrameStepper, LocalSteps, StartState};
 use super::InnerConfig;
@@ -301,16 +303,12 @@ async fn fit_one_frame(
         deterministic: true,
         ..AppsConfig::default()
     };
-    // The search's best value as it last reported it: every trial of a wave sees the same
-    // one, so which look-aheads are skipped does not depend on timing.
-    let incumbent = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
-    let reported = Arc::clone(&incumbent);
+    // The search's best value bounds the look-aheads, so that which are skipped does not
+    // depend on timing.
+    let incumbent = Incumbent::new();
+    let reported = incumbent.clone();
     let search = match Problem::new(variables).and_then(|p| Apps::new(p, apps)) {
-        Ok(s) => s.with_progress(move |p: &Progress| {
-            if let Some(best) = p.best_value {
-                reported.store(best.to_bits(), Ordering::Relaxed);
-            }
-        }),
+        Ok(s) => s.with_progress(move |p: &Progress| reported.record(p)),
         Err(e) => return failed(e.to_string()),
     };
     let objective = FrameObjective {
@@ -358,9 +356,9 @@ struct FrameObjective<'a, S> {
     /// Which driven points were inside the workspace at the previous frame: those may not
     /// leave it.
     inside: &'a [bool],
-    /// The search's best value (as `f64` bits): a trial whose own frame scores at least this
-    /// cannot win, so its look-ahead is skipped and the frame's error stands as its value.
-    incumbent: Arc<AtomicU64>,
+    /// The search's best value: a trial whose own frame scores at least this cannot win, so
+    /// its look-ahead is skipped and the frame's error stands as its value.
+    incumbent: Incumbent,
     /// The lowest and highest silhouette terms of complete trials so far, and how many.
     seen: Mutex<(f64, f64, u64)>,
     /// One-frame simulations run.
@@ -412,7 +410,7 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
         // free. Only values that cannot succeed are cut short, so the search is unchanged.
         let lookahead_bound = next
             .is_some()
-            .then(|| f64::from_bits(self.incumbent.load(Ordering::Relaxed)))
+            .then(|| self.incumbent.value())
             .filter(|bound| bound.is_finite());
         let step = self.workspace.keeps(self.inside, &targets).then(|| {
             self.steps.step(FrameStep {

@@ -1,5 +1,5 @@
 use std::future::Future;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -8,8 +8,8 @@ use clothfit_cloth::pipeline::{FrameScorer, Observations};
 use clothfit_cloth::scene::{InitialPose, Scene, SceneData};
 
 use crate::apps::{
-    Apps, AppsConfig, AppsError, AppsResult, EvalOutcome, Evaluator, HistoryEntry, Problem,
-    Progress, Variable,
+    Apps, AppsConfig, AppsError, AppsResult, EvalOutcome, Evaluator, HistoryEntry, Incumbent,
+    Problem, Progress, Variable,
 };
 
 use super::inner_fit::{replay, InnerFit};
@@ -368,19 +368,17 @@ where
     where
         P: FnMut(&Progress) + Send + 'static,
     {
-        // The incumbent's error, as the search last reported it: a wave's evaluations all
-        // see the same bound, so abandonment does not depend on timing.
-        let incumbent = Arc::new(AtomicU64::new(f64::INFINITY.to_bits()));
+        // The incumbent's error bounds every evaluation, so that abandonment does not
+        // depend on timing.
+        let incumbent = Incumbent::new();
         let objective = OuterObjective {
             stage: self,
-            incumbent: Arc::clone(&incumbent),
+            incumbent: incumbent.clone(),
             tally: Mutex::new(Tally::default()),
         };
         let mut search =
             Apps::new(Problem::new(variables)?, config)?.with_progress(move |p: &Progress| {
-                if let Some(best) = p.best_value {
-                    incumbent.store(best.to_bits(), Ordering::Relaxed);
-                }
+                incumbent.record(p);
                 let whole = Progress {
                     evaluations: p.evaluations + offset.evaluations,
                     elapsed: p.elapsed + offset.elapsed,
@@ -422,7 +420,7 @@ fn pose_trial_frames(
 /// The outer objective: a fabric's error is its trial's total error.
 struct OuterObjective<'a, R, F> {
     stage: OuterStage<'a, R, F>,
-    incumbent: Arc<AtomicU64>,
+    incumbent: Incumbent,
     tally: Mutex<Tally>,
 }
 
@@ -435,9 +433,7 @@ where
         let stage = &self.stage;
         // Read now, when the search asks, not when the trial starts: the bound must not
         // depend on how soon a worker is free.
-        let bound = stage
-            .early_abandon
-            .then(|| f64::from_bits(self.incumbent.load(Ordering::Relaxed)));
+        let bound = stage.early_abandon.then(|| self.incumbent.value());
         let fabric = (stage.fabric_at)(x);
         let trial = Trial {
             fabric,
