@@ -381,6 +381,10 @@ pub struct FitArgs {
     /// corrected its prediction, instead of the full first step.
     #[arg(long)]
     pub adaptive_step: bool,
+    /// Start every fabric candidate's frame searches where the motion predicts, instead of
+    /// at one motion fitted for the whole stage (a pilot fit of the start fabric first).
+    #[arg(long)]
+    pub no_guide: bool,
     /// Send each fabric candidate to one worker as a whole inner fit, instead of running the
     /// inner fit here and each frame's trials through the worker pool.
     #[arg(long)]

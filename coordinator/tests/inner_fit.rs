@@ -6,7 +6,7 @@ use std::sync::Arc;
 use clothfit_cloth::model::Pose;
 use clothfit_cloth::pipeline::Observations;
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
-use clothfit_coordinator::fit::{fit_frames, InnerConfig};
+use clothfit_coordinator::fit::{fit_frames, InnerConfig, Trial};
 
 const FRAMES: u32 = 40;
 
@@ -44,11 +44,8 @@ fn the_inner_fit_tracks_the_corner_with_the_true_fabric() {
     let fit = fit_frames(
         &data.scene,
         &observations,
-        &synth.fabric,
-        &Pose::default(),
-        FRAMES,
+        &Trial::new(synth.fabric, Pose::default(), FRAMES),
         &inner_config(),
-        None,
         &AtomicBool::new(false),
     );
     let errors: Vec<f64> = fit
@@ -139,11 +136,8 @@ fn replaying_the_driven_motion_gives_the_fit_positions_bit_for_bit() {
     let fit = fit_frames(
         &data.scene,
         &observations,
-        &fabric,
-        &Pose::default(),
-        params.frames,
+        &Trial::new(fabric, Pose::default(), params.frames),
         &InnerConfig::default(),
-        None,
         &AtomicBool::new(false),
     );
     assert_eq!(fit.positions.len(), params.frames as usize);

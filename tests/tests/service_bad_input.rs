@@ -104,6 +104,7 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             frames: 2,
             abandon_above: None,
             step: None,
+            guide: Vec::new(),
         }],
     }
 }
@@ -727,6 +728,32 @@ async fn evaluate_with_a_nan_fabric_names_the_candidates_field() {
 async fn evaluate_of_zero_frames_names_the_candidates_frames() {
     let zero = |r: &mut pb::EvaluateRequest| r.candidates[0].frames = 0;
     worker_rejects(zero, Code::InvalidArgument, &["candidates[0].frames"]).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn evaluate_with_a_bad_guide_names_the_guide() {
+    let points = decode_scene(&scene())
+        .expect("the tiny scene decodes")
+        .scene
+        .driven
+        .len();
+    let nan = |r: &mut pb::EvaluateRequest| {
+        let mut guide = vec![pb::Vec3::default(); 2 * points];
+        guide[points].y = f64::NAN;
+        r.candidates[0].guide = guide;
+    };
+    let field = format!("candidates[0].guide[{points}]");
+    worker_rejects(nan, Code::InvalidArgument, &[&field]).await;
+    // Three frames for a two-frame candidate.
+    let long = |r: &mut pb::EvaluateRequest| {
+        r.candidates[0].guide = vec![pb::Vec3::default(); 3 * points];
+    };
+    worker_rejects(
+        long,
+        Code::InvalidArgument,
+        &["candidates[0].guide", "at most 2 frames"],
+    )
+    .await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -36,6 +36,7 @@ fn options() -> pb::JobOptions {
         frame_steps: None,
         continuation: None,
         adaptive_step: None,
+        guide: None,
     }
 }
 

@@ -136,7 +136,6 @@ impl Worker for WorkerService {
         if request.candidates.is_empty() {
             return Err(Status::invalid_argument("candidates: is empty"));
         }
-        let frames = scene.data.scene.frames;
         let work = request
             .candidates
             .iter()
@@ -146,7 +145,7 @@ impl Worker for WorkerService {
                     Status::invalid_argument(format!("candidates[{k}].{e}"))
                 };
                 let work = match &c.step {
-                    None => Work::Fit(wire::trial(c, frames).map_err(invalid)?),
+                    None => Work::Fit(wire::trial(c, &scene.data.scene).map_err(invalid)?),
                     Some(_) => {
                         let mut step = wire::step_input(c, &scene.data.scene).map_err(invalid)?;
                         // Taken now, so that no eviction can take it away before the step runs.
@@ -229,16 +228,7 @@ fn fit(
     cancel: &AtomicBool,
     id: u64,
 ) -> pb::CandidateResult {
-    let fit = fit_frames(
-        &scene.data.scene,
-        &scene.observations,
-        &trial.fabric,
-        &trial.pose,
-        trial.frames,
-        inner,
-        trial.abandon_above,
-        cancel,
-    );
+    let fit = fit_frames(&scene.data.scene, &scene.observations, trial, inner, cancel);
     wire::candidate_result(id, &TrialOutcome::from(fit))
 }
 

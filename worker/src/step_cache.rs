@@ -112,12 +112,7 @@ impl StepCache {
 /// Every bit of what an evaluator is built from (a step restores the whole cloth state, so
 /// an evaluator reused for the same key gives the same bits as a new one).
 fn evaluator_key(scene_id: &str, fabric: &Fabric, pose: &Pose) -> String {
-    let trial = Trial {
-        fabric: *fabric,
-        pose: *pose,
-        frames: 0,
-        abandon_above: None,
-    };
+    let trial = Trial::new(*fabric, *pose, 0);
     format!("{scene_id}/{}", wire::trial_key(&trial))
 }
 

@@ -126,6 +126,13 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             },
         },
         Variant {
+            name: "no guide",
+            config: FitConfig {
+                guide: false,
+                ..base.clone()
+            },
+        },
+        Variant {
             name: "no continuation",
             config: FitConfig {
                 continuation: None,

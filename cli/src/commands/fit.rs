@@ -34,6 +34,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             frame_steps: Some(!args.whole_trials),
             continuation: Some(!args.no_continuation),
             adaptive_step: Some(args.adaptive_step),
+            guide: Some(!args.no_guide),
         },
     )?;
     let result = runtime()?.block_on(async {

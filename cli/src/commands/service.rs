@@ -94,6 +94,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             frame_steps: Some(!args.whole_trials),
             continuation: Some(!args.no_continuation),
             adaptive_step: None,
+            guide: None,
         },
     )?;
     runtime()?.block_on(async {

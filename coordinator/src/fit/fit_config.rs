@@ -15,6 +15,15 @@ pub struct FitConfig {
     pub early_abandon: bool,
     /// Fit only the first `frames` frames (all when `None`).
     pub frames: Option<u32>,
+    /// Start the frame searches of every outer candidate of a stage at one driven motion, the
+    /// stage's *guide*, with the shorter `InnerConfig::guided_step`: the hand moved the same
+    /// way whatever the fabric, so another fabric's fitted motion is a closer start than one
+    /// predicted from the last frames. The first stage's guide is a pilot inner fit of the
+    /// start fabric; a later stage's is the last stage's best fabric's fit over every frame.
+    /// One guide for the whole stage, not the incumbent's motion: each fit from a guide
+    /// improves on it, so candidates guided by ever better motions would win by the order
+    /// in which they ran. Default on.
+    pub guide: bool,
     /// Fit the fabric to a growing prefix of the frames instead of to all of them at once.
     /// Default on; `None` runs one outer search over every frame.
     pub continuation: Option<Continuation>,
@@ -72,6 +81,9 @@ pub struct InnerConfig {
     /// the time of an inner fit over the lift-corner clip, but in a short fit with a small
     /// budget it left the outer search at its start value (see the README).
     pub adaptive_step: bool,
+    /// First step, m, of a frame whose search starts from a guide (see [`FitConfig::guide`]).
+    /// Default 0.005.
+    pub guided_step: f64,
     /// Step tolerance, m: the search stops below it. Default 0.002 (under a pixel at 2 m).
     pub tolerance: f64,
     /// Most simulations per frame. Default 300.
@@ -94,6 +106,7 @@ impl Default for InnerConfig {
             radius: 0.25,
             initial_step: 0.015,
             adaptive_step: false,
+            guided_step: 0.005,
             tolerance: 0.002,
             max_evaluations: 300,
             warm_start: true,
@@ -115,6 +128,7 @@ impl Default for FitConfig {
             },
             inner: InnerConfig::default(),
             early_abandon: true,
+            guide: true,
             frames: None,
             continuation: Some(Continuation::default()),
         }

@@ -15,6 +15,7 @@ use crate::apps::{
 };
 
 use super::frame_step::{FrameStep, FrameStepper, LocalSteps, StartState};
+use super::trial::Trial;
 use super::InnerConfig;
 
 /// The outcome of one inner fit: the driven motion found frame by frame for one fabric.
@@ -36,49 +37,46 @@ pub struct InnerFit {
     pub failure: Option<String>,
 }
 
-/// Fits the driven points frame by frame for `fabric`, on the calling thread: each frame is a
-/// pattern search over the driven positions (3 values per point) started from the previous
-/// frame's state, around the position its motion predicts. Stops early once the running
-/// total exceeds `abandon_above`, or when `cancel` is set.
-#[allow(clippy::too_many_arguments)]
+/// Fits the driven points frame by frame for the trial's fabric, on the calling thread: each
+/// frame is a pattern search over the driven positions (3 values per point) started from the
+/// previous frame's state, around the position its motion predicts (or its guide gives). Stops
+/// early once the running total exceeds the trial's `abandon_above`, or when `cancel` is set.
 pub fn fit_frames(
     scene: &Scene,
     observations: &Arc<Observations>,
-    fabric: &Fabric,
-    pose: &Pose,
-    frames: u32,
+    trial: &Trial,
     config: &InnerConfig,
-    abandon_above: Option<f64>,
     cancel: &AtomicBool,
 ) -> InnerFit {
-    let steps = LocalSteps::new(scene, fabric, pose, observations);
+    let steps = LocalSteps::new(scene, &trial.fabric, &trial.pose, observations);
     futures::executor::block_on(fit_frames_with(
         &steps,
         scene,
         observations,
-        pose,
-        frames,
+        trial,
         config,
-        abandon_above,
         cancel,
     ))
 }
 
-/// [`fit_frames`] with each frame's trials run by `steps` (for `pose` and the fabric it was
-/// made for), which may run them anywhere and several at once; the search folds them in a
-/// fixed order, so the fit is the same wherever they run.
-#[allow(clippy::too_many_arguments)]
+/// [`fit_frames`] with each frame's trials run by `steps` (made for the trial's pose and
+/// fabric), which may run them anywhere and several at once; the search folds them in a fixed
+/// order, so the fit is the same wherever they run.
 pub async fn fit_frames_with(
     steps: &impl FrameStepper,
     scene: &Scene,
     observations: &Arc<Observations>,
-    pose: &Pose,
-    frames: u32,
+    trial: &Trial,
     config: &InnerConfig,
-    abandon_above: Option<f64>,
     cancel: &AtomicBool,
 ) -> InnerFit {
-    let start = ClothState::at_rest(scene.grid.flat_positions(pose));
+    let Trial {
+        pose,
+        frames,
+        abandon_above,
+        ..
+    } = *trial;
+    let start = ClothState::at_rest(scene.grid.flat_positions(&pose));
     let rest: Vec<Vec3> = scene
         .driven
         .iter()
@@ -106,7 +104,15 @@ pub async fn fit_frames_with(
         }
         let last = &fit.driven[fit.driven.len() - 1];
         let inside: Vec<bool> = last.iter().map(|p| workspace.contains(p)).collect();
-        let mut predicted = predict(&fit.driven, config.warm_start);
+        let guided = trial
+            .guide
+            .as_ref()
+            .and_then(|g| g.get(frame as usize))
+            .filter(|g| g.len() == last.len());
+        let mut predicted = match guided {
+            Some(g) => g.clone(),
+            None => predict(&fit.driven, config.warm_start),
+        };
         if !workspace.keeps(&inside, &predicted) {
             predicted.clone_from(last);
         }
@@ -121,7 +127,11 @@ pub async fn fit_frames_with(
                 lookahead,
                 workspace: &workspace,
                 inside: &inside,
-                first_step,
+                first_step: if guided.is_some() {
+                    config.guided_step
+                } else {
+                    first_step
+                },
             },
             config,
         )
@@ -534,13 +544,22 @@ mod tests {
         }
     }
 
-    /// Every frame scores the corner's squared distance from `truth`: a steady motion the
-    /// constant-velocity prediction follows exactly.
-    struct Glide;
+    /// Every frame scores the corner's squared distance from where the motion puts it.
+    struct Follow(fn(u32) -> Vec3);
 
-    impl FrameStepper for Glide {
+    /// A steady motion, which the constant-velocity prediction follows exactly.
+    const GLIDE: Follow = Follow(truth);
+
+    /// The corner swings to and fro, so that a prediction from the last frames overshoots
+    /// every turn.
+    fn swing(frame: u32) -> Vec3 {
+        let t = 0.4 * f64::from(frame);
+        Vec3::new(0.3 * t.sin(), 0.1 * (1.0 - t.cos()), 0.0)
+    }
+
+    impl FrameStepper for Follow {
         fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
-            let error = |frame: u32, at: &[Vec3]| (at[0] - truth(frame)).norm_squared();
+            let error = |frame: u32, at: &[Vec3]| (at[0] - (self.0)(frame)).norm_squared();
             std::future::ready(Ok(StepValue {
                 error: error(step.frame, &step.targets),
                 lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
@@ -568,14 +587,23 @@ mod tests {
         frames: u32,
         config: &InnerConfig,
     ) -> InnerFit {
+        let trial = Trial::new(data.scene.fabric, Pose::default(), frames);
+        fit_trial(steps, data, &trial, config)
+    }
+
+    /// Runs `trial`'s inner fit of `data` with `steps`.
+    fn fit_trial(
+        steps: &impl FrameStepper,
+        data: &SceneData,
+        trial: &Trial,
+        config: &InnerConfig,
+    ) -> InnerFit {
         let fit = futures::executor::block_on(fit_frames_with(
             steps,
             &data.scene,
             &Arc::new(Observations::new(data)),
-            &Pose::default(),
-            frames,
+            trial,
             config,
-            None,
             &AtomicBool::new(false),
         ));
         assert!(fit.failure.is_none(), "{:?}", fit.failure);
@@ -652,13 +680,40 @@ mod tests {
             adaptive_step: true,
             ..InnerConfig::default()
         };
-        let (_, adaptive) = fit_with(&Glide, &adaptive);
-        let (_, full) = fit_with(&Glide, &InnerConfig::default());
+        let (_, adaptive) = fit_with(&GLIDE, &adaptive);
+        let (_, full) = fit_with(&GLIDE, &InnerConfig::default());
         for (frame, driven) in adaptive.driven.iter().enumerate() {
             let off = (driven[0] - truth(frame as u32)).norm();
             assert!(off < 0.003, "frame {frame} is {off} m off");
         }
         assert_fewer_simulations(&adaptive, &full, "the adaptive step");
+    }
+
+    #[test]
+    fn a_guided_search_starts_at_its_guide() {
+        let frames = 20;
+        let data = super::super::small_lift_corner(frames);
+        // Without the look-ahead, whose constant velocity would move each frame's optimum
+        // off the swing.
+        let config = InnerConfig {
+            lookahead: 0.0,
+            ..InnerConfig::default()
+        };
+        // A nearby fabric's motion: a millimetre off the swing.
+        let guide = (0..frames)
+            .map(|f| vec![swing(f) + Vec3::new(0.001, 0.0, 0.0)])
+            .collect();
+        let trial = Trial {
+            guide: Some(Arc::new(guide)),
+            ..Trial::new(data.scene.fabric, Pose::default(), frames)
+        };
+        let guided = fit_trial(&Follow(swing), &data, &trial, &config);
+        let predicted = fit_data(&Follow(swing), &data, frames, &config);
+        for (frame, driven) in guided.driven.iter().enumerate() {
+            let off = (driven[0] - swing(frame as u32)).norm();
+            assert!(off < 0.003, "frame {frame} is {off} m off");
+        }
+        assert_fewer_simulations(&guided, &predicted, "the guide");
     }
 
     #[test]

@@ -23,6 +23,25 @@ pub struct Trial {
     pub frames: u32,
     /// Stop once the partial error exceeds this (the incumbent's error).
     pub abandon_above: Option<f64>,
+    /// The driven motion a fit of a nearby fabric found, `guide[frame][point]`: each frame it
+    /// covers starts its search there, with the shorter `InnerConfig::guided_step`.
+    pub guide: Option<Arc<Guide>>,
+}
+
+/// Driven positions per frame, `guide[frame][point]`.
+pub type Guide = Vec<Vec<Vec3>>;
+
+impl Trial {
+    /// The inner fit of `fabric` from `pose` over `frames`, unbounded and unguided.
+    pub fn new(fabric: Fabric, pose: Pose, frames: u32) -> Trial {
+        Trial {
+            fabric,
+            pose,
+            frames,
+            abandon_above: None,
+            guide: None,
+        }
+    }
 }
 
 /// What a trial found: its inner fit without the cloth positions, which replaying the driven
@@ -118,11 +137,8 @@ impl LocalTrials {
         fit_frames(
             &self.scene,
             &self.observations,
-            &trial.fabric,
-            &trial.pose,
-            trial.frames,
+            trial,
             &self.inner,
-            trial.abandon_above,
             &self.cancel,
         )
         .into()

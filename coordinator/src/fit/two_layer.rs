@@ -14,7 +14,7 @@ use crate::apps::{
 
 use super::inner_fit::{replay, InnerFit};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
-use super::trial::{LocalTrials, Trial, TrialOutcome, TrialRunner};
+use super::trial::{Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::FitConfig;
 use tracing::info;
 
@@ -116,14 +116,9 @@ async fn fit_async(
                 frames = trial_frames,
                 "choosing the first pose"
             );
-            let trials = candidates.iter().map(|p| {
-                runner.run(Trial {
-                    fabric: scene.fabric,
-                    pose: *p,
-                    frames: trial_frames,
-                    abandon_above: None,
-                })
-            });
+            let trials = candidates
+                .iter()
+                .map(|p| runner.run(Trial::new(scene.fabric, *p, trial_frames)));
             let outcomes = futures::future::join_all(trials).await;
             inner_evaluations += outcomes.iter().map(|o| o.evaluations).sum::<u64>();
             let best = candidates
@@ -150,14 +145,7 @@ async fn fit_async(
     let fabric_at = |x: &[f64]| fabric_at(scene, x);
 
     if variables.is_empty() {
-        let outcome = runner
-            .run(Trial {
-                fabric: scene.fabric,
-                pose,
-                frames,
-                abandon_above: None,
-            })
-            .await;
+        let outcome = runner.run(Trial::new(scene.fabric, pose, frames)).await;
         if let Some(reason) = outcome.failure.clone() {
             return Err(FitError::NoCompleteFit { reason });
         }
@@ -188,6 +176,8 @@ async fn fit_async(
         .as_ref()
         .map_or(frames, |c| c.first_frames.clamp(1, frames));
     let mut best: Option<(Fabric, TrialOutcome)> = None;
+    // The driven motion a stage's first candidate starts from: the last stage's best.
+    let mut guide: Option<Arc<Guide>> = None;
     let mut failure = None;
     let (mut outer_evaluations, mut abandoned) = (0, 0);
     let mut history = Vec::new();
@@ -210,6 +200,22 @@ async fn fit_async(
             .zip(&x)
             .map(|(v, &s)| v.with_start(s))
             .collect();
+        if config.guide && guide.is_none() {
+            info!(
+                stage = k,
+                frames = stage_frames,
+                "the pilot fit of the start fabric"
+            );
+            // The pilot: the start's own motion, which every candidate of the stage then
+            // starts from, so that they are compared from the same start.
+            let pilot = runner
+                .run(Trial::new(fabric_at(&x), pose, stage_frames))
+                .await;
+            inner_evaluations += pilot.evaluations;
+            if pilot.failure.is_none() {
+                guide = Some(Arc::new(pilot.driven));
+            }
+        }
         let offset = Offset {
             evaluations: outer_evaluations,
             elapsed: started.elapsed(),
@@ -220,6 +226,7 @@ async fn fit_async(
             pose,
             frames: stage_frames,
             early_abandon: config.early_abandon,
+            guide: guide.take(),
             cancel: Arc::clone(&cancel),
         };
         info!(stage = k, frames = stage_frames, "outer search");
@@ -246,14 +253,16 @@ async fn fit_async(
             best = Some((fabric, outcome));
             break;
         }
-        let whole = runner
-            .run(Trial {
-                fabric,
-                pose,
-                frames,
-                abandon_above: None,
-            })
-            .await;
+        info!(
+            stage = k,
+            frames, "the stage's best fabric over every frame"
+        );
+        // The stage's frames start from the best fabric's own motion.
+        let whole = Trial {
+            guide: config.guide.then(|| Arc::new(outcome.driven.clone())),
+            ..Trial::new(fabric, pose, frames)
+        };
+        let whole = runner.run(whole).await;
         inner_evaluations += whole.evaluations;
         if let Some(reason) = whole.failure.clone() {
             return Err(FitError::NoCompleteFit { reason });
@@ -262,6 +271,11 @@ async fn fit_async(
             .continuation
             .as_ref()
             .and_then(|c| c.next_stage(stage_frames, &whole.frame_errors));
+        if let Some(n) = next {
+            guide = config
+                .guide
+                .then(|| Arc::new(whole.driven.iter().take(n as usize).cloned().collect()));
+        }
         best = Some((fabric, whole));
         match next {
             Some(n) => stage_frames = n,
@@ -349,6 +363,8 @@ struct OuterStage<'a, R, F> {
     pose: Pose,
     frames: u32,
     early_abandon: bool,
+    /// The driven motion every candidate's frame searches start from.
+    guide: Option<Arc<Guide>>,
     cancel: Arc<AtomicBool>,
 }
 
@@ -433,13 +449,12 @@ where
         let stage = &self.stage;
         // Read now, when the search asks, not when the trial starts: the bound must not
         // depend on how soon a worker is free.
-        let bound = stage.early_abandon.then(|| self.incumbent.value());
+        let best = self.incumbent.value();
         let fabric = (stage.fabric_at)(x);
         let trial = Trial {
-            fabric,
-            pose: stage.pose,
-            frames: stage.frames,
-            abandon_above: bound,
+            abandon_above: stage.early_abandon.then_some(best),
+            guide: stage.guide.clone(),
+            ..Trial::new(fabric, stage.pose, stage.frames)
         };
         async move {
             if stage.cancel.load(Ordering::Relaxed) {
@@ -474,6 +489,7 @@ mod tests {
     use crate::fit::Continuation;
     use clothfit_cloth::math::Vec3;
     use clothfit_cloth::model::FabricParam;
+    use futures::FutureExt;
 
     const FRAMES: u32 = 60;
     /// Frames the stand-in fit follows; after them every fabric loses the cloth.
@@ -510,7 +526,51 @@ mod tests {
         }
     }
 
-    fn fit_with(continuation: Option<Continuation>) -> FitOutcome {
+    /// Records the trials it runs; each trial's driven motion tells its fabric apart.
+    struct Recorded {
+        runner: LostTail,
+        trials: Mutex<Vec<(Trial, TrialOutcome)>>,
+    }
+
+    impl TrialRunner for Recorded {
+        fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
+            let mut outcome = (self.runner.run(trial.clone()))
+                .now_or_never()
+                .expect("the stand-in answers at once");
+            let offset = Vec3::new(trial.fabric.stretch * 1e-6, 0.0, 0.0);
+            for p in outcome.driven.iter_mut().flatten() {
+                *p += offset;
+            }
+            let mut trials = self.trials.lock().unwrap();
+            trials.push((trial, outcome.clone()));
+            std::future::ready(outcome)
+        }
+    }
+
+    fn fit_by(runner: &impl TrialRunner, config: FitConfig) -> FitOutcome {
+        let data = super::super::small_lift_corner(FRAMES);
+        let config = FitConfig {
+            outer: AppsConfig {
+                max_evaluations: Some(200),
+                step_tolerance: 0.005,
+                ..config.outer
+            },
+            ..config
+        };
+        let outcome = fit(
+            &data,
+            &config,
+            runner,
+            |_: &Progress| {},
+            Arc::new(AtomicBool::new(false)),
+        )
+        .unwrap();
+        assert_eq!(outcome.best.frame_errors.len(), FRAMES as usize);
+        outcome
+    }
+
+    /// The stand-in's driven points rest where the small scene's do.
+    fn lost_tail() -> LostTail {
         let data = super::super::small_lift_corner(FRAMES);
         let flat = data.scene.grid.flat_positions(&Pose::default());
         let rest = data
@@ -519,25 +579,49 @@ mod tests {
             .iter()
             .map(|d| flat[data.scene.grid.index(d.particle.0, d.particle.1)])
             .collect();
+        LostTail { rest }
+    }
+
+    fn fit_with(continuation: Option<Continuation>) -> FitOutcome {
         let config = FitConfig {
             continuation,
-            outer: AppsConfig {
-                max_evaluations: Some(200),
-                step_tolerance: 0.005,
-                ..FitConfig::default().outer
-            },
             ..FitConfig::default()
         };
-        let outcome = fit(
-            &data,
-            &config,
-            &LostTail { rest },
-            |_: &Progress| {},
-            Arc::new(AtomicBool::new(false)),
-        )
-        .unwrap();
-        assert_eq!(outcome.best.frame_errors.len(), FRAMES as usize);
-        outcome
+        fit_by(&lost_tail(), config)
+    }
+
+    #[test]
+    fn every_candidate_of_a_stage_starts_from_the_start_fabrics_motion() {
+        for guide in [true, false] {
+            let runner = Recorded {
+                runner: lost_tail(),
+                trials: Mutex::new(Vec::new()),
+            };
+            let config = FitConfig {
+                guide,
+                continuation: None,
+                ..FitConfig::default()
+            };
+            let outcome = fit_by(&runner, config);
+            let trials = runner.trials.into_inner().unwrap();
+            assert!(trials.len() > 10, "{} trials", trials.len());
+            // The first trial is the start fabric's, unguided: with guides, a pilot outside
+            // the search, so one more trial than outer evaluations.
+            let (first, pilot) = &trials[0];
+            assert!(first.guide.is_none());
+            let start = super::super::small_lift_corner(1).scene.fabric;
+            assert!((first.fabric.stretch / start.stretch - 1.0).abs() < 1e-12);
+            assert_eq!(
+                trials.len() as u64,
+                outcome.outer_evaluations + u64::from(guide)
+            );
+            for (k, (trial, _)) in trials.iter().enumerate().skip(1) {
+                match &trial.guide {
+                    Some(g) => assert!(guide && **g == pilot.driven, "trial {k}"),
+                    None => assert!(!guide, "trial {k} has no guide"),
+                }
+            }
+        }
     }
 
     #[test]

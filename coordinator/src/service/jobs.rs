@@ -489,6 +489,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(a) = o.adaptive_step {
         config.inner.adaptive_step = a;
     }
+    if let Some(g) = o.guide {
+        config.guide = g;
+    }
     if let Some(d) = o.deterministic {
         config.outer.deterministic = d;
     }

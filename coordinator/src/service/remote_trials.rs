@@ -84,10 +84,8 @@ impl RemoteTrials {
             &stepper,
             &steps.scene,
             &steps.observations,
-            &trial.pose,
-            trial.frames,
+            trial,
             &steps.inner,
-            trial.abandon_above,
             &self.cancel,
         )
         .await;

@@ -1,12 +1,14 @@
 //! The fit's types on the wire: trials, their outcomes and the inner settings.
 
+use std::sync::Arc;
+
 use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::scene::Scene;
 use clothfit_proto::{self as pb, content_id, finite, frames_of, required, ConversionError};
 
-use crate::fit::{FrameStep, InnerConfig, StepValue, Trial, TrialOutcome};
+use crate::fit::{FrameStep, Guide, InnerConfig, StepValue, Trial, TrialOutcome};
 
 pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
     pb::InnerSettings {
@@ -18,6 +20,7 @@ pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
         warm_start: c.warm_start,
         smoothness: c.smoothness,
         lookahead: c.lookahead,
+        guided_step: Some(c.guided_step),
     }
 }
 
@@ -50,6 +53,10 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
         radius: positive(s.radius, "radius")?,
         initial_step: positive(s.initial_step, "initial_step")?,
         adaptive_step: s.adaptive_step.unwrap_or(false),
+        guided_step: match s.guided_step {
+            Some(g) => positive(g, "guided_step")?,
+            None => positive(s.initial_step, "initial_step")?,
+        },
         tolerance: positive(s.tolerance, "tolerance")?,
         max_evaluations: s.max_evaluations,
         warm_start: s.warm_start,
@@ -66,11 +73,18 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
         frames: t.frames,
         abandon_above: t.abandon_above,
         step: None,
+        guide: t
+            .guide
+            .iter()
+            .flat_map(|g| g.iter().flatten())
+            .map(pb::Vec3::from)
+            .collect(),
     }
 }
 
-/// A candidate as a trial of a scene with `scene_frames` frames.
-pub fn trial(c: &pb::Candidate, scene_frames: u32) -> Result<Trial, ConversionError> {
+/// A candidate as a trial of `scene`.
+pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError> {
+    let scene_frames = scene.frames;
     let fabric =
         Fabric::try_from(required(&c.fabric, "fabric")?).map_err(|e| e.within("fabric"))?;
     let pose = Pose::try_from(required(&c.pose, "pose")?).map_err(|e| e.within("pose"))?;
@@ -89,7 +103,38 @@ pub fn trial(c: &pb::Candidate, scene_frames: u32) -> Result<Trial, ConversionEr
         pose,
         frames: c.frames,
         abandon_above,
+        guide: guide(&c.guide, scene.driven.len(), c.frames)?.map(Arc::new),
     })
+}
+
+/// A candidate's guide as driven positions per frame: whole frames of `points` driven points,
+/// at most `frames` of them, every coordinate finite; `None` when empty.
+fn guide(
+    values: &[pb::Vec3],
+    points: usize,
+    frames: u32,
+) -> Result<Option<Guide>, ConversionError> {
+    if values.is_empty() {
+        return Ok(None);
+    }
+    if points == 0
+        || !values.len().is_multiple_of(points)
+        || values.len() / points > frames as usize
+    {
+        return Err(ConversionError::new(
+            "guide",
+            format!(
+                "has {} points: must be whole frames of {points} driven points, at most {frames} frames",
+                values.len()
+            ),
+        ));
+    }
+    let points_here = values
+        .iter()
+        .enumerate()
+        .map(|(k, v)| Vec3::try_from(v).map_err(|e| e.within(&format!("guide[{k}]"))))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(Some(frames_of(&points_here, points)))
 }
 
 pub fn candidate_result(id: u64, o: &TrialOutcome) -> pb::CandidateResult {
@@ -204,6 +249,13 @@ pub fn trial_key(t: &Trial) -> String {
         t.abandon_above
             .map_or("none".into(), |b| format!("{:016x}", b.to_bits()))
     ));
+    if t.guide.is_some() {
+        let guide = pb::Candidate {
+            guide: candidate(0, t).guide,
+            ..Default::default()
+        };
+        key.push_str(&format!("-{}", content_id(&guide)));
+    }
     key
 }
 
@@ -223,6 +275,7 @@ pub fn step_candidate(
         pose: Some(*pose),
         frames: step.frame + 1,
         abandon_above: None,
+        guide: Vec::new(),
         step: Some(pb::FrameStep {
             frame: step.frame,
             state_id,
