@@ -19,7 +19,8 @@ pub struct FitConfig {
     /// stage's *guide*, with the shorter `InnerConfig::guided_step`: the hand moved the same
     /// way whatever the fabric, so another fabric's fitted motion is a closer start than one
     /// predicted from the last frames. The first stage's guide is a pilot inner fit of the
-    /// start fabric; a later stage's is the last stage's best fabric's fit over every frame.
+    /// start fabric; a later stage's is the last stage's best fabric's fit over every frame;
+    /// either only as far as that fit follows the cloth (see [`Continuation::lost_error`]).
     /// One guide for the whole stage, not the incumbent's motion: each fit from a guide
     /// improves on it, so candidates guided by ever better motions would win by the order
     /// in which they ran. Default on.
@@ -49,12 +50,28 @@ impl Continuation {
     /// errors of its best fabric over the whole scene; `None` when it would add too little.
     /// A next stage is always longer, so the stages end whatever `growth` is.
     pub fn next_stage(&self, stage_frames: u32, frame_errors: &[f64]) -> Option<u32> {
-        let followed = frame_errors
-            .iter()
-            .position(|e| e.is_nan() || *e > self.lost_error)
-            .unwrap_or(frame_errors.len()) as u32;
+        let followed = followed_frames(frame_errors, self.lost_error) as u32;
         let grows = f64::from(followed) >= self.growth * f64::from(stage_frames);
         (grows && followed > stage_frames).then_some(followed)
+    }
+}
+
+/// How many frames from the first a fit with these errors follows: up to the first whose error
+/// is above `lost_error` (or NaN).
+pub fn followed_frames(frame_errors: &[f64], lost_error: f64) -> usize {
+    frame_errors
+        .iter()
+        .position(|e| e.is_nan() || *e > lost_error)
+        .unwrap_or(frame_errors.len())
+}
+
+impl FitConfig {
+    /// The frame error above which a fit has lost the cloth: the continuation's, or its
+    /// default without continuation.
+    pub fn lost_error(&self) -> f64 {
+        self.continuation
+            .as_ref()
+            .map_or(Continuation::default().lost_error, |c| c.lost_error)
     }
 }
 

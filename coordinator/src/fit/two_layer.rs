@@ -12,6 +12,7 @@ use crate::apps::{
     Problem, Progress, Variable,
 };
 
+use super::fit_config::followed_frames;
 use super::inner_fit::{replay, InnerFit};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 use super::trial::{Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
@@ -213,7 +214,7 @@ async fn fit_async(
                 .await;
             inner_evaluations += pilot.evaluations;
             if pilot.failure.is_none() {
-                guide = Some(Arc::new(pilot.driven));
+                guide = Some(followed_motion(&pilot, config.lost_error()));
             }
         }
         let offset = Offset {
@@ -259,7 +260,9 @@ async fn fit_async(
         );
         // The stage's frames start from the best fabric's own motion.
         let whole = Trial {
-            guide: config.guide.then(|| Arc::new(outcome.driven.clone())),
+            guide: config
+                .guide
+                .then(|| followed_motion(&outcome, config.lost_error())),
             ..Trial::new(fabric, pose, frames)
         };
         let whole = runner.run(whole).await;
@@ -299,6 +302,12 @@ async fn fit_async(
         wall: started.elapsed(),
         cancelled: cancel.load(Ordering::Relaxed),
     })
+}
+
+/// `outcome`'s driven motion up to the first frame it lost: a lost motion is no start.
+fn followed_motion(outcome: &TrialOutcome, lost_error: f64) -> Arc<Guide> {
+    let followed = followed_frames(&outcome.frame_errors, lost_error).min(outcome.driven.len());
+    Arc::new(outcome.driven[..followed].to_vec())
 }
 
 /// The scene's fabric with its free parameters set to `x` (in the order of `scene.free`).
@@ -617,7 +626,11 @@ mod tests {
             );
             for (k, (trial, _)) in trials.iter().enumerate().skip(1) {
                 match &trial.guide {
-                    Some(g) => assert!(guide && **g == pilot.driven, "trial {k}"),
+                    // As far as the pilot followed the cloth.
+                    Some(g) => assert!(
+                        guide && **g == pilot.driven[..FOLLOWED as usize],
+                        "trial {k}"
+                    ),
                     None => assert!(!guide, "trial {k} has no guide"),
                 }
             }
