@@ -177,7 +177,7 @@ async fn fit_async(
         .as_ref()
         .map_or(frames, |c| c.first_frames.clamp(1, frames));
     let mut best: Option<(Fabric, TrialOutcome)> = None;
-    // The driven motion a stage's first candidate starts from: the last stage's best.
+    // The driven motion every candidate of the next stage starts from (see `FitConfig::guide`).
     let mut guide: Option<Arc<Guide>> = None;
     let mut failure = None;
     let (mut outer_evaluations, mut abandoned) = (0, 0);
@@ -274,10 +274,11 @@ async fn fit_async(
             .continuation
             .as_ref()
             .and_then(|c| c.next_stage(stage_frames, &whole.frame_errors));
-        if let Some(n) = next {
+        if next.is_some() {
+            // The next stage's frames are those `whole` followed.
             guide = config
                 .guide
-                .then(|| Arc::new(whole.driven.iter().take(n as usize).cloned().collect()));
+                .then(|| followed_motion(&whole, config.lost_error()));
         }
         best = Some((fabric, whole));
         match next {
