@@ -318,6 +318,10 @@ pub struct SynthArgs {
     /// (default: the simulator's 4). See `clothfit bench sensitivity` for what more buy.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
     pub substeps: Option<u32>,
+    /// Write a `[silhouette_pull]` table with this rate (1/s², e.g. 1600) into scene.toml, so
+    /// that fits of the scene pull strayed cloth back toward the silhouettes
+    #[arg(long, value_name = "RATE")]
+    pub silhouette_pull: Option<f64>,
     /// Image size as WIDTH,HEIGHT.
     #[arg(long, default_value = "640,480", value_parser = parse_size)]
     pub size: (u32, u32),

@@ -4,11 +4,12 @@ use std::sync::Arc;
 
 use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
-use clothfit_cloth::model::{Fabric, Pose};
+use clothfit_cloth::model::{Fabric, FabricParam, Pose};
 use clothfit_cloth::pipeline::{
-    simulate_frames, simulate_tracked_frames, Attraction, FrameEvaluator, FrameScorer, Observations,
+    simulate_frames, simulate_observed_frames, Attraction, FrameEvaluator, FrameScorer,
+    Observations,
 };
-use clothfit_cloth::scene::{SceneData, TrackingSettings};
+use clothfit_cloth::scene::{SceneData, SilhouettePull, TrackingSettings};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 use clothfit_cloth::tracks::{Anchor, AttractorSettings, Observation, Target, Tracks};
 
@@ -102,7 +103,11 @@ fn tracks_pull_the_cloth_and_only_a_scene_with_them_is_pulled() {
     let (data, frames, driven, fabric) = small_scene();
     assert_eq!(Attraction::of(&data), None);
     let pose = Pose::default();
-    let plain = simulate_tracked_frames(&data.scene, &fabric, &pose, &driven, None).unwrap();
+    let observed = |data: &SceneData| {
+        let observations = Arc::new(Observations::new(data));
+        simulate_observed_frames(&data.scene, &fabric, &pose, &driven, &observations).unwrap()
+    };
+    let plain = observed(&data);
     assert_eq!(plain, frames, "no attraction: the run is the untracked one");
     assert_eq!(
         plain,
@@ -110,9 +115,8 @@ fn tracks_pull_the_cloth_and_only_a_scene_with_them_is_pulled() {
     );
 
     let data = tracked(&data);
-    let attraction = Attraction::of(&data).map(Arc::new);
-    assert!(attraction.is_some());
-    let pulled = simulate_tracked_frames(&data.scene, &fabric, &pose, &driven, attraction).unwrap();
+    assert!(Attraction::of(&data).is_some());
+    let pulled = observed(&data);
     let corner = data
         .scene
         .grid
@@ -138,4 +142,54 @@ fn tracks_pull_the_cloth_and_only_a_scene_with_them_is_pulled() {
         .evaluate(1, &ClothState::at_rest(frames[0].clone()), &driven[1])
         .unwrap();
     assert_eq!(evaluator.state().positions, pulled[1]);
+}
+
+/// Mean distance, m, of `run`'s particles from `truth`'s over every frame.
+fn mean_distance(run: &[Vec<Vec3>], truth: &[Vec<Vec3>]) -> f64 {
+    let (sum, count) = run
+        .iter()
+        .zip(truth)
+        .flat_map(|(a, b)| a.iter().zip(b))
+        .fold((0.0, 0), |(s, n), (p, q)| (s + (p - q).norm(), n + 1));
+    sum / f64::from(count)
+}
+
+#[test]
+fn silhouettes_pull_a_mismatched_cloth_toward_the_observed_one() {
+    let (data, frames, driven, fabric) = small_scene();
+    let mut soft = fabric;
+    soft.set(FabricParam::Stretch, 0.1 * fabric.get(FabricParam::Stretch));
+    let pose = Pose::default();
+    let observed = |data: &SceneData| {
+        let observations = Arc::new(Observations::new(data));
+        simulate_observed_frames(&data.scene, &soft, &pose, &driven, &observations).unwrap()
+    };
+    let plain = observed(&data);
+    assert_eq!(
+        plain,
+        simulate_frames(&data.scene, &soft, &pose, &driven).unwrap(),
+        "no [silhouette_pull]: not pulled"
+    );
+    let mut pulled = data.clone();
+    pulled.scene.silhouette_pull = Some(SilhouettePull {
+        rate: 1600.0,
+        reach: SilhouettePull::DEFAULT_REACH,
+    });
+    let observations = Arc::new(Observations::new(&pulled));
+    assert_eq!(
+        simulate_observed_frames(&pulled.scene, &fabric, &pose, &driven, &observations).unwrap(),
+        frames,
+        "a cloth that matches what was seen is not pulled"
+    );
+    let pulled = observed(&pulled);
+    let (off, pulled_off) = (
+        mean_distance(&plain, &frames),
+        mean_distance(&pulled, &frames),
+    );
+    assert!(
+        off > 0.005 && pulled_off < 0.8 * off,
+        "{:.1} mm off the truth pulled, {:.1} mm not",
+        1e3 * pulled_off,
+        1e3 * off
+    );
 }

@@ -1,7 +1,7 @@
 //! `clothfit synth` then `clothfit simulate`: the truth reproduces the observed masks exactly,
 //! anything else does not, and bad requests get clear errors.
 
-use clothfit_tests::{clothfit, read_result, simulate_truth, small_scene};
+use clothfit_tests::{clothfit, read_result, simulate_truth, small_scene, synth_masks_only};
 
 fn ious(result: &serde_json::Value) -> Vec<(String, f64)> {
     let mut out = Vec::new();
@@ -34,6 +34,21 @@ fn simulating_the_truth_reproduces_every_mask_exactly() {
     assert!(out.join("overlay/cam0/000029.png").exists());
     // The validation camera is marked as such.
     assert_eq!(result["frames"][0]["cameras"]["cam2"]["use"], "validate");
+}
+
+#[test]
+fn a_scene_whose_silhouettes_pull_still_reproduces_its_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    synth_masks_only(&scene, 10, 40, &["--silhouette-pull", "1600"]).success();
+    let text = std::fs::read_to_string(scene.join("scene.toml")).unwrap();
+    assert!(text.contains("[silhouette_pull]\nrate = 1600.0"), "{text}");
+    let out = tmp.path().join("sim");
+    simulate_truth(scene.to_str().unwrap(), &out).success();
+    let result = read_result(&out);
+    for (name, iou) in ious(&result) {
+        assert_eq!(iou, 1.0, "{name}: IoU {iou}");
+    }
 }
 
 #[test]

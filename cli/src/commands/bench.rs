@@ -11,7 +11,7 @@ use clothfit_cloth::dynamics::Substeps;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{ClothGrid, Fabric, Pose};
 use clothfit_cloth::pipeline::FrameScorer;
-use clothfit_cloth::scene::{CameraUse, InitialPose, SceneData};
+use clothfit_cloth::scene::{CameraUse, InitialPose, SceneData, SilhouettePull};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams, SynthScene};
 use clothfit_coordinator::apps::AppsConfig;
 use clothfit_coordinator::fit::{fit_local, FitConfig, FitOutcome, InnerConfig};
@@ -24,7 +24,13 @@ use crate::plots::{line_plot, Series};
 struct Variant {
     name: &'static str,
     config: FitConfig,
+    /// Fit the scene with this `[silhouette_pull]` instead of its own.
+    pull: Option<SilhouettePull>,
 }
+
+/// The silhouette pull's rate in the "silhouette pull" variant, 1/s²: the rate that held the
+/// true fabric's fit of the 20×20 clip closest in the README's comparison.
+const SILHOUETTE_PULL_RATE: f64 = 1600.0;
 
 /// The synthetic scene both modes fit, rendered in memory, and the settings they start from.
 struct Setup {
@@ -97,6 +103,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         Variant {
             name: "default",
             config: base.clone(),
+            pull: None,
         },
         Variant {
             name: "no early abandonment",
@@ -104,6 +111,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 early_abandon: false,
                 ..base.clone()
             },
+            pull: None,
         },
         Variant {
             name: "no warm start",
@@ -114,6 +122,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 },
                 ..base.clone()
             },
+            pull: None,
         },
         Variant {
             name: "adaptive step",
@@ -124,6 +133,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 },
                 ..base.clone()
             },
+            pull: None,
         },
         Variant {
             name: "no guide",
@@ -131,6 +141,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 guide: false,
                 ..base.clone()
             },
+            pull: None,
         },
         Variant {
             name: "no continuation",
@@ -138,6 +149,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 continuation: None,
                 ..base.clone()
             },
+            pull: None,
         },
         Variant {
             name: "no look-ahead",
@@ -148,6 +160,15 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 },
                 ..base.clone()
             },
+            pull: None,
+        },
+        Variant {
+            name: "silhouette pull",
+            config: base.clone(),
+            pull: Some(SilhouettePull {
+                rate: SILHOUETTE_PULL_RATE,
+                reach: SilhouettePull::DEFAULT_REACH,
+            }),
         },
     ];
     let selected: Vec<&Variant> = if args.quick {
@@ -180,6 +201,16 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         "IoU min"
     );
     for v in selected {
+        let pulled;
+        let data = match v.pull {
+            Some(pull) => {
+                let mut d = data.clone();
+                d.scene.silhouette_pull = Some(pull);
+                pulled = d;
+                &pulled
+            }
+            None => data,
+        };
         let outcome = fit_local(data, &v.config, |_| {}, Arc::new(AtomicBool::new(false)))
             .with_context(|| format!("fit `{}`", v.name))?;
         let m = measure(data, &outcome, &setup.truth())?;

@@ -7,7 +7,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clothfit_cloth::io::read_truth_driven;
 use clothfit_cloth::math::Vec3;
-use clothfit_cloth::pipeline::{simulate_tracked_frames, Attraction};
+use clothfit_cloth::pipeline::{simulate_observed_frames, Observations};
 use clothfit_cloth::scene::{InitialPose, SceneData};
 use tracing::info;
 
@@ -27,9 +27,9 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
             args.scene.join("scene.toml").display()
         );
     };
-    // A scene with `[tracking]` is pulled by its tracks here too, as its fits are.
-    let attraction = Attraction::of(&data).map(Arc::new);
-    let positions = simulate_tracked_frames(scene, &fabric, &pose, &driven, attraction)
+    // A scene with `[tracking]` or `[silhouette_pull]` is pulled here too, as its fits are.
+    let observations = Arc::new(Observations::new(&data));
+    let positions = simulate_observed_frames(scene, &fabric, &pose, &driven, &observations)
         .context("simulating")?;
     let run = RunFrames {
         fabric,

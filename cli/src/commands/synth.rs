@@ -11,7 +11,7 @@ use clothfit_cloth::io::{
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::pipeline::{render_masks, simulate_frames};
 use clothfit_cloth::raster::{DotTextureParams, TexturedParams, TexturedRenderer};
-use clothfit_cloth::scene::{InitialPose, Scene};
+use clothfit_cloth::scene::{InitialPose, Scene, SilhouettePull};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 use clothfit_tracking::{bgr_from_rgb, write_video};
 use tracing::info;
@@ -34,6 +34,10 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     if let Some(n) = args.substeps {
         synth.scene.sim.substeps = Substeps::Fixed(n);
     }
+    synth.scene.silhouette_pull = args.silhouette_pull.map(|rate| SilhouettePull {
+        rate,
+        reach: SilhouettePull::DEFAULT_REACH,
+    });
     let dir = &args.out;
     write_scene(dir, &synth.scene)?;
     // Simulate the scene as read back from disk, so that `simulate` on it repeats this run
@@ -126,6 +130,7 @@ pub fn write_fit_scene(dir: &Path, resolution: usize, frames: u32) -> Result<()>
         frames,
         seed: 1,
         substeps: None,
+        silhouette_pull: None,
         size: (640, 480),
         no_images: true,
         video: false,

@@ -188,6 +188,11 @@ impl Simulator {
         &self.grid
     }
 
+    /// Each particle's mass, kg.
+    pub fn masses(&self) -> &[Real] {
+        &self.mass
+    }
+
     /// The fabric being simulated.
     pub fn fabric(&self) -> &Fabric {
         &self.fabric

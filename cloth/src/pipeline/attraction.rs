@@ -1,4 +1,4 @@
-use crate::dynamics::{SimError, Simulator};
+use crate::dynamics::{Attractor, Simulator};
 use crate::model::Pose;
 use crate::scene::SceneData;
 use crate::tracks::{frame_attractors, AttractorSettings, Tracks};
@@ -20,12 +20,11 @@ impl Attraction {
         Some(Attraction { tracks, settings })
     }
 
-    /// Sets the attractors of `frame` on `sim`, which holds the state the frame starts from
-    /// (so previous-ray anchors are cast against the cloth of frame − 1); the cloth lay flat
-    /// in `pose` at frame 0.
-    pub fn apply(&self, sim: &mut Simulator, pose: &Pose, frame: u32) -> Result<(), SimError> {
+    /// The attractors of `frame` for `sim`, which holds the state the frame starts from (so
+    /// previous-ray anchors are cast against the cloth of frame − 1); the cloth lay flat in
+    /// `pose` at frame 0.
+    pub fn attractors(&self, sim: &Simulator, pose: &Pose, frame: u32) -> Vec<Attractor> {
         let observations = self.tracks.frame(frame);
-        let attractors = frame_attractors(sim, sim.grid(), pose, observations, &self.settings);
-        sim.set_attractors(&attractors)
+        frame_attractors(sim, sim.grid(), pose, observations, &self.settings)
     }
 }

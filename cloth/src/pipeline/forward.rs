@@ -5,7 +5,9 @@ use crate::math::{Real, Vec3};
 use crate::model::{Fabric, Pose};
 use crate::scene::Scene;
 
-use super::Attraction;
+use super::{Attraction, Observations};
+use crate::dynamics::Attractor;
+use crate::raster::SilhouetteRenderer;
 
 /// A scene's cloth run forward frame by frame: flat at rest in its initial pose at frame 0,
 /// the driven points moved to given targets at each following frame, and, with an
@@ -17,6 +19,13 @@ pub struct ForwardRun {
     frame: u32,
     pose: Pose,
     attraction: Option<Arc<Attraction>>,
+    /// The observations whose silhouettes pull on the cloth, when they ask for it.
+    pull: Option<Arc<Observations>>,
+    /// The last pull made: its frame, the positions it was made for, its attractors. Every
+    /// trial of a frame search starts from one state, so most pulls are made once.
+    last_pull: Option<(u32, Vec<Vec3>, Vec<Attractor>)>,
+    /// Renders the cloth as a frame starts, for the pull.
+    renderer: SilhouetteRenderer,
 }
 
 impl ForwardRun {
@@ -31,6 +40,9 @@ impl ForwardRun {
             frame: 0,
             pose: *pose,
             attraction: None,
+            pull: None,
+            last_pull: None,
+            renderer: SilhouetteRenderer::new(),
         }
     }
 
@@ -39,6 +51,17 @@ impl ForwardRun {
     #[must_use]
     pub fn with_attraction(mut self, attraction: Option<Arc<Attraction>>) -> ForwardRun {
         self.attraction = attraction;
+        self
+    }
+
+    /// The run with `observations`' silhouette pull, if they have one, acting from the next
+    /// frame on.
+    #[must_use]
+    pub fn with_silhouette_pull(mut self, observations: &Arc<Observations>) -> ForwardRun {
+        self.pull = observations
+            .silhouette_pull()
+            .is_some()
+            .then(|| Arc::clone(observations));
         self
     }
 
@@ -64,10 +87,37 @@ impl ForwardRun {
     }
 
     /// Advances to the next frame with the driven points at `targets` (in `scene.driven` order),
-    /// pulled by that frame's tracks when the run has any.
+    /// pulled by that frame's tracks and silhouettes when the run has them.
     pub fn advance(&mut self, targets: &[Vec3]) -> Result<(), SimError> {
-        if let Some(attraction) = &self.attraction {
-            attraction.apply(&mut self.sim, &self.pose, self.frame + 1)?;
+        let frame = self.frame + 1;
+        if self.attraction.is_some() || self.pull.is_some() {
+            let mut attractors = self
+                .attraction
+                .as_ref()
+                .map(|a| a.attractors(&self.sim, &self.pose, frame))
+                .unwrap_or_default();
+            if let Some(observations) = &self.pull {
+                let positions = &self.sim.state().positions;
+                let cached = self
+                    .last_pull
+                    .as_ref()
+                    .filter(|(f, at, _)| *f == frame && at == positions);
+                match cached {
+                    Some((_, _, pulls)) => attractors.extend_from_slice(pulls),
+                    None => {
+                        let mut pulls = Vec::new();
+                        observations.pull_attractors(
+                            frame,
+                            &self.sim,
+                            &mut self.renderer,
+                            &mut pulls,
+                        );
+                        attractors.extend_from_slice(&pulls);
+                        self.last_pull = Some((frame, positions.clone(), pulls));
+                    }
+                }
+            }
+            self.sim.set_attractors(&attractors)?;
         }
         self.sim.advance_frame(self.frame_dt, targets)?;
         self.frame += 1;
@@ -83,18 +133,29 @@ pub fn simulate_frames(
     pose: &Pose,
     driven: &[Vec<Vec3>],
 ) -> Result<Vec<Vec<Vec3>>, SimError> {
-    simulate_tracked_frames(scene, fabric, pose, driven, None)
+    run_frames(ForwardRun::new(scene, fabric, pose), scene, driven)
 }
 
-/// [`simulate_frames`] with `attraction`'s tracks pulling on the cloth.
-pub fn simulate_tracked_frames(
+/// [`simulate_frames`] pulled, as a fit's simulations are, by the tracks and silhouettes of
+/// `observations` when the scene asks for either.
+pub fn simulate_observed_frames(
     scene: &Scene,
     fabric: &Fabric,
     pose: &Pose,
     driven: &[Vec<Vec3>],
-    attraction: Option<Arc<Attraction>>,
+    observations: &Arc<Observations>,
 ) -> Result<Vec<Vec<Vec3>>, SimError> {
-    let mut run = ForwardRun::new(scene, fabric, pose).with_attraction(attraction);
+    let run = ForwardRun::new(scene, fabric, pose)
+        .with_attraction(observations.attraction().cloned())
+        .with_silhouette_pull(observations);
+    run_frames(run, scene, driven)
+}
+
+fn run_frames(
+    mut run: ForwardRun,
+    scene: &Scene,
+    driven: &[Vec<Vec3>],
+) -> Result<Vec<Vec<Vec3>>, SimError> {
     let mut frames = Vec::with_capacity(scene.frames as usize);
     frames.push(run.state().positions.clone());
     for targets in driven.iter().take(scene.frames as usize).skip(1) {

@@ -37,7 +37,8 @@ impl FrameEvaluator {
         observations: Arc<Observations>,
     ) -> FrameEvaluator {
         let run = ForwardRun::new(scene, fabric, pose)
-            .with_attraction(observations.attraction().cloned());
+            .with_attraction(observations.attraction().cloned())
+            .with_silhouette_pull(&observations);
         FrameEvaluator {
             run,
             scorer: FrameScorer::shared(observations),

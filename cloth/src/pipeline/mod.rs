@@ -4,8 +4,9 @@ mod attraction;
 mod forward;
 mod frame_evaluator;
 mod scorer;
+mod silhouette_pull;
 
 pub use attraction::Attraction;
-pub use forward::{render_masks, simulate_frames, simulate_tracked_frames, ForwardRun};
+pub use forward::{render_masks, simulate_frames, simulate_observed_frames, ForwardRun};
 pub use frame_evaluator::{EvaluationError, FrameEvaluator};
 pub use scorer::{fit_error, CameraFrameScore, FrameScorer, Observations};

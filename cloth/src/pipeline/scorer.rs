@@ -1,10 +1,12 @@
 use std::sync::Arc;
 
 use crate::camera::Camera;
+use crate::dynamics::{Attractor, Simulator};
 use crate::math::{Real, Vec3};
 use crate::raster::{BitMask, MaskScore, ObservedMask, RasterError, SilhouetteRenderer};
-use crate::scene::{CameraUse, SceneData};
+use crate::scene::{CameraUse, SceneData, SilhouettePull};
 
+use super::silhouette_pull::{particle_triangles, pull_attractors};
 use super::Attraction;
 
 /// A scene's cameras and observed silhouettes, prepared for scoring (bounding boxes and areas
@@ -17,6 +19,9 @@ pub struct Observations {
     /// `masks[camera][frame]`.
     masks: Vec<Vec<ObservedMask>>,
     attraction: Option<Arc<Attraction>>,
+    silhouette_pull: Option<SilhouettePull>,
+    /// For each particle, a triangle and weights that put a surface point on it.
+    particle_triangles: Vec<([u32; 3], [Real; 3])>,
 }
 
 impl Observations {
@@ -33,6 +38,52 @@ impl Observations {
                 .map(|frames| frames.iter().cloned().map(ObservedMask::new).collect())
                 .collect(),
             attraction: Attraction::of(data).map(Arc::new),
+            silhouette_pull: scene.silhouette_pull,
+            particle_triangles: if scene.silhouette_pull.is_some() {
+                particle_triangles(scene.grid.len(), &scene.grid.triangles())
+            } else {
+                Vec::new()
+            },
+        }
+    }
+
+    /// How the observed silhouettes pull on the cloth, if the scene asks them to.
+    pub fn silhouette_pull(&self) -> Option<&SilhouettePull> {
+        self.silhouette_pull.as_ref()
+    }
+
+    /// Appends to `attractors` the silhouette pull of `frame` on the cloth of `sim` as the
+    /// frame starts: one attractor per particle and fit camera that sees it off the observed
+    /// silhouette of the frame that state belongs to, `frame − 1` (against `frame`'s, cloth
+    /// that moves would be pulled ahead of its motion, the true motion too), further than
+    /// off its own silhouette as `renderer` draws it. Nothing without a pull, or past the
+    /// observations.
+    pub fn pull_attractors(
+        &self,
+        frame: u32,
+        sim: &Simulator,
+        renderer: &mut SilhouetteRenderer,
+        attractors: &mut Vec<Attractor>,
+    ) {
+        let Some(pull) = &self.silhouette_pull else {
+            return;
+        };
+        let positions = &sim.state().positions;
+        for c in self.fit_cameras() {
+            let Some(observed) = self.masks[c].get(frame.saturating_sub(1) as usize) else {
+                continue;
+            };
+            let (simulated, _) = renderer.render(&self.cameras[c], positions, &self.triangles);
+            pull_attractors(
+                pull,
+                &self.cameras[c],
+                observed.mask(),
+                simulated,
+                positions,
+                sim.masses(),
+                &self.particle_triangles,
+                attractors,
+            );
         }
     }
 

@@ -40,6 +40,7 @@ mod scene;
 mod scene_camera;
 mod scene_data;
 mod scene_file;
+mod silhouette_pull;
 mod toml_location;
 mod tracking_settings;
 mod validate;
@@ -54,6 +55,7 @@ pub use result::{CameraScore, FrameResult, RunResult};
 pub use scene::{InitialPose, Scene};
 pub use scene_camera::{CameraUse, SceneCamera};
 pub use scene_data::SceneData;
+pub use silhouette_pull::SilhouettePull;
 pub use tracking_settings::TrackingSettings;
 
 pub(crate) use toml_location::parse_error;

@@ -6,7 +6,7 @@ use crate::model::{ClothGrid, Fabric, Pose};
 
 use super::scene_file::SceneFile;
 use super::toml_location::parse_error;
-use super::{DrivenPoint, FreeParam, SceneCamera, SceneError, TrackingSettings};
+use super::{DrivenPoint, FreeParam, SceneCamera, SceneError, SilhouettePull, TrackingSettings};
 
 /// How the cloth lies at frame 0.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,6 +43,9 @@ pub struct Scene {
     /// `[tracking]`: tracks that pull on the cloth while it is simulated; `None` (no table)
     /// simulates without attractors.
     pub tracking: Option<TrackingSettings>,
+    /// `[silhouette_pull]`: cloth the fit cameras see off their silhouettes is pulled back
+    /// toward them while it is simulated; `None` (no table) simulates without.
+    pub silhouette_pull: Option<SilhouettePull>,
 }
 
 impl Scene {

@@ -32,6 +32,8 @@ pub(crate) struct SceneFile {
     pub cameras: Vec<CameraTable>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tracking: Option<TrackingTable>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub silhouette_pull: Option<SilhouettePullTable>,
 }
 
 /// `[scene]`.
@@ -200,6 +202,17 @@ pub(crate) struct TrackingTable {
     /// N; absent means `AttractorSettings::DEFAULT_MAX_FORCE`, `inf` no cap.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_force: Option<Real>,
+}
+
+/// `[silhouette_pull]`: cloth seen off the observed silhouettes is pulled back toward them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct SilhouettePullTable {
+    /// 1/s²: stiffness per unit mass.
+    pub rate: Real,
+    /// px; absent means `SilhouettePull::DEFAULT_REACH`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reach: Option<u32>,
 }
 
 /// `law = "linear" | "reciprocal" | "inverse-square"`: the names of `AttractionLaw`.

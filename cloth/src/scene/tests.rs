@@ -896,3 +896,44 @@ fn tracking_rejects_unknown_fields_and_laws() {
     );
     assert!(matches!(err, SceneError::Parse { .. }), "{err:?}");
 }
+
+/// The fixture with a `[silhouette_pull]` table of `body` appended.
+fn with_pull(body: &str) -> String {
+    format!("{FIXTURE}\n[silhouette_pull]\n{body}\n")
+}
+
+#[test]
+fn silhouette_pull_is_absent_by_default_and_reads_its_reach() {
+    assert_eq!(parse(FIXTURE).unwrap().silhouette_pull, None);
+    let s = parse(&with_pull("rate = 50.0")).expect("valid pull");
+    assert_eq!(
+        s.silhouette_pull,
+        Some(SilhouettePull {
+            rate: 50.0,
+            reach: SilhouettePull::DEFAULT_REACH,
+        })
+    );
+    assert_round_trips(&s);
+    let s = parse(&with_pull("rate = 0.0\nreach = 5")).expect("valid pull");
+    assert_eq!(s.silhouette_pull.map(|p| p.reach), Some(5));
+    assert_round_trips(&s);
+}
+
+#[test]
+fn silhouette_pull_rate_and_reach_are_checked() {
+    let err = rejected(&with_pull("reach = 5"), &["rate"]);
+    assert!(matches!(err, SceneError::Parse { .. }), "{err:?}");
+    for bad in ["-1.0", "nan", "inf"] {
+        let err = rejected(
+            &with_pull(&format!("rate = {bad}")),
+            &["silhouette_pull.rate"],
+        );
+        assert_invalid_value(&err, "silhouette_pull.rate");
+    }
+    let err = rejected(
+        &with_pull("rate = 1.0\nreach = 0"),
+        &["silhouette_pull.reach"],
+    );
+    assert_invalid_value(&err, "silhouette_pull.reach");
+    rejected(&with_pull("rate = 1.0\nstiffness = 2.0"), &["stiffness"]);
+}

@@ -11,10 +11,10 @@ use crate::tracks::AttractorSettings;
 
 use super::scene_file::{
     BoundsTable, CameraTable, ClothTable, DrivenTable, FitTable, InitialMode, SceneFile,
-    SceneTable, SimulationTable, SubstepsValue, TrackingTable,
+    SceneTable, SilhouettePullTable, SimulationTable, SubstepsValue, TrackingTable,
 };
 use super::{
-    CameraUse, DrivenPoint, FreeParam, InitialPose, Scene, SceneCamera, SceneError,
+    CameraUse, DrivenPoint, FreeParam, InitialPose, Scene, SceneCamera, SceneError, SilhouettePull,
     TrackingSettings,
 };
 
@@ -62,6 +62,10 @@ impl SceneFile {
         let driven = v.driven(&grid, self.driven)?;
         let cameras = v.cameras(&grid, &initial, self.cameras)?;
         let tracking = self.tracking.map(|t| v.tracking(t)).transpose()?;
+        let silhouette_pull = self
+            .silhouette_pull
+            .map(|p| v.silhouette_pull(&p))
+            .transpose()?;
 
         Ok(Scene {
             name,
@@ -76,6 +80,7 @@ impl SceneFile {
             cameras,
             sim,
             tracking,
+            silhouette_pull,
         })
     }
 }
@@ -223,6 +228,21 @@ impl Validator<'_> {
                 softening,
                 max_force,
             },
+        })
+    }
+
+    /// `[silhouette_pull]`.
+    fn silhouette_pull(&self, p: &SilhouettePullTable) -> Result<SilhouettePull, SceneError> {
+        if !(p.rate.is_finite() && p.rate >= 0.0) {
+            return Err(self.invalid("silhouette_pull.rate", p.rate, "must be finite and >= 0"));
+        }
+        let reach = p.reach.unwrap_or(SilhouettePull::DEFAULT_REACH);
+        if reach == 0 {
+            return Err(self.invalid("silhouette_pull.reach", reach, "must be >= 1"));
+        }
+        Ok(SilhouettePull {
+            rate: p.rate,
+            reach,
         })
     }
 
@@ -553,6 +573,10 @@ impl From<&Scene> for SceneFile {
                 stiffness: t.attractor.stiffness,
                 softening: Some(t.attractor.softening),
                 max_force: Some(t.attractor.max_force),
+            }),
+            silhouette_pull: s.silhouette_pull.map(|p| SilhouettePullTable {
+                rate: p.rate,
+                reach: Some(p.reach),
             }),
         }
     }

@@ -119,6 +119,7 @@ pub fn lift_corner(params: &LiftCornerParams) -> Result<SynthScene, CameraError>
         cameras: cameras(params.image_size)?,
         sim: SimParams::default(),
         tracking: None,
+        silhouette_pull: None,
     };
     let path = CornerPath::new(params.seed);
     let last = (scene.frames.max(2) - 1) as Real;
