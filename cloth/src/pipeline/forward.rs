@@ -1,17 +1,17 @@
 use std::sync::Arc;
 
-use crate::dynamics::{ClothState, SimError, Simulator};
+use crate::dynamics::{Attractor, ClothState, SimError, Simulator};
 use crate::math::{Real, Vec3};
 use crate::model::{Fabric, Pose};
+use crate::raster::SilhouetteRenderer;
 use crate::scene::Scene;
 
 use super::{Attraction, Observations};
-use crate::dynamics::Attractor;
-use crate::raster::SilhouetteRenderer;
 
 /// A scene's cloth run forward frame by frame: flat at rest in its initial pose at frame 0,
 /// the driven points moved to given targets at each following frame, and, with an
-/// [`Attraction`], each frame's tracked features pulling on the cloth.
+/// [`Attraction`], each frame's tracked features pulling on the cloth, and with a silhouette
+/// pull, its observed silhouettes.
 #[derive(Clone, Debug)]
 pub struct ForwardRun {
     sim: Simulator,
