@@ -28,8 +28,8 @@ struct Variant {
     pull: Option<SilhouettePull>,
 }
 
-/// The silhouette pull's rate in the "silhouette pull" variant, 1/s²: the rate that held the
-/// true fabric's fit of the 20×20 clip closest in the README's comparison.
+/// The silhouette pull's rate in the "silhouette pull" variant, 1/s²: the rate the README's
+/// comparison on the 20×20 clip measures.
 const SILHOUETTE_PULL_RATE: f64 = 1600.0;
 
 /// The synthetic scene both modes fit, rendered in memory, and the settings they start from.
