@@ -6,7 +6,7 @@ use crate::math::{Real, Vec3};
 use crate::raster::{BitMask, MaskScore, ObservedMask, RasterError, SilhouetteRenderer};
 use crate::scene::{CameraUse, SceneData, SilhouettePull};
 
-use super::silhouette_pull::{particle_triangles, pull_attractors};
+use super::silhouette_pull::{particle_triangles, pull_attractors, strays, ParticleTriangle};
 use super::Attraction;
 
 /// A scene's cameras and observed silhouettes, prepared for scoring (bounding boxes and areas
@@ -21,7 +21,7 @@ pub struct Observations {
     attraction: Option<Arc<Attraction>>,
     silhouette_pull: Option<SilhouettePull>,
     /// For each particle, a triangle and weights that put a surface point on it.
-    particle_triangles: Vec<([u32; 3], [Real; 3])>,
+    particle_triangles: Vec<ParticleTriangle>,
 }
 
 impl Observations {
@@ -73,12 +73,18 @@ impl Observations {
             let Some(observed) = self.masks[c].get(frame.saturating_sub(1) as usize) else {
                 continue;
             };
-            let (simulated, _) = renderer.render(&self.cameras[c], positions, &self.triangles);
+            let camera = &self.cameras[c];
+            let strays = strays(pull, camera, observed.mask(), positions);
+            // A cloth on the silhouette needs no render.
+            if strays.is_empty() {
+                continue;
+            }
+            let (simulated, _) = renderer.render(camera, positions, &self.triangles);
             pull_attractors(
                 pull,
-                &self.cameras[c],
-                observed.mask(),
+                camera,
                 simulated,
+                &strays,
                 positions,
                 sim.masses(),
                 &self.particle_triangles,

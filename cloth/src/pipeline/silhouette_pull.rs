@@ -11,11 +11,14 @@ use crate::scene::SilhouettePull;
 const DEAD_ZONE: Real = 1.0;
 
 /// For each particle, a mesh triangle it belongs to with weights that put the surface point on
-/// the particle: an attractor acts on surface points.
+/// the particle (an attractor acts on surface points); `None` for a particle of no triangle.
+pub(crate) type ParticleTriangle = Option<([u32; 3], [Real; 3])>;
+
+/// [`ParticleTriangle`] of every particle of a mesh of `particles` with `triangles`.
 pub(crate) fn particle_triangles(
     particles: usize,
     triangles: &[[u32; 3]],
-) -> Vec<([u32; 3], [Real; 3])> {
+) -> Vec<ParticleTriangle> {
     let mut of = vec![None; particles];
     for t in triangles {
         for (slot, &p) in t.iter().enumerate() {
@@ -24,43 +27,68 @@ pub(crate) fn particle_triangles(
             of[p as usize].get_or_insert((*t, weights));
         }
     }
-    // Every particle of a grid of at least 2 × 2 belongs to a triangle.
-    of.into_iter()
-        .map(|t| t.unwrap_or(([0, 1, 2], [1.0, 0.0, 0.0])))
+    of
+}
+
+/// A particle a camera sees more than [`DEAD_ZONE`] off the observed silhouette.
+pub(crate) struct Stray {
+    particle: usize,
+    image: Point2,
+    /// The centre of the nearest observed pixel.
+    nearest: Point2,
+}
+
+/// The particles at `positions` that `camera` sees more than a pixel off `observed`, within the
+/// pull's reach. Only for these is the cloth's own silhouette needed.
+pub(crate) fn strays(
+    pull: &SilhouettePull,
+    camera: &Camera,
+    observed: &BitMask,
+    positions: &[Vec3],
+) -> Vec<Stray> {
+    positions
+        .iter()
+        .enumerate()
+        .filter_map(|(particle, p)| {
+            let image = camera.project(p)?;
+            let nearest = nearest_set_pixel(observed, image, pull.reach)?;
+            ((nearest - image).norm() > DEAD_ZONE).then_some(Stray {
+                particle,
+                image,
+                nearest,
+            })
+        })
         .collect()
 }
 
-/// Appends to `out` one attractor for each particle at `positions` that `camera` sees further
-/// from `observed` than from `simulated` (the same cloth rendered: a particle that strayed off
-/// the silhouette, not one on a sliver too thin to cover a pixel), by more than a pixel and
-/// within the pull's reach: toward the ray through the nearest observed pixel's centre, with
-/// stiffness `mass × rate`.
+/// Appends to `out` one attractor for each of the `strays` that `camera` sees further from the
+/// observed silhouette than from `simulated` (the same cloth rendered: a particle that strayed
+/// off the silhouette, not one on a sliver too thin to cover a pixel) by more than a pixel:
+/// toward the ray through the nearest observed pixel's centre, with stiffness `mass × rate`.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn pull_attractors(
     pull: &SilhouettePull,
     camera: &Camera,
-    observed: &BitMask,
     simulated: &BitMask,
+    strays: &[Stray],
     positions: &[Vec3],
     masses: &[Real],
-    triangles: &[([u32; 3], [Real; 3])],
+    triangles: &[ParticleTriangle],
     out: &mut Vec<Attractor>,
 ) {
     let centre = camera.centre();
     let far = Real::from(pull.reach);
-    for ((p, &mass), &(triangle, weights)) in positions.iter().zip(masses).zip(triangles) {
-        let Some(image) = camera.project(p) else {
+    for stray in strays {
+        let Some((triangle, weights)) = triangles[stray.particle] else {
             continue;
         };
-        let Some(nearest) = nearest_set_pixel(observed, image, pull.reach) else {
-            continue;
-        };
+        let (image, shift) = (stray.image, stray.nearest - stray.image);
         let rendered =
             nearest_set_pixel(simulated, image, pull.reach).map_or(far, |q| (q - image).norm());
-        if (nearest - image).norm() - rendered <= DEAD_ZONE {
+        if shift.norm() - rendered <= DEAD_ZONE {
             continue;
         }
-        let Some(through) = lift(camera, p, nearest - image) else {
+        let Some(through) = lift(camera, &positions[stray.particle], shift) else {
             continue;
         };
         out.push(Attractor::new(
@@ -68,7 +96,7 @@ pub(crate) fn pull_attractors(
             weights,
             AttractorTarget::ray_through(through, through - centre),
             AttractionLaw::Linear,
-            mass * pull.rate,
+            masses[stray.particle] * pull.rate,
         ));
     }
 }
@@ -207,10 +235,12 @@ mod tests {
             let centre = Point2::new(Real::from(x) + 0.5, Real::from(y) + 0.5);
             images.iter().any(|q| (q - centre).norm() < 1.0)
         });
+        let strays = strays(&pull, &cam, &mask, &positions);
         pull_attractors(
-            &pull, &cam, &mask, &rendered, &positions, &[0.5; 4], &triangles, &mut out,
+            &pull, &cam, &rendered, &strays, &positions, &[0.5; 4], &triangles, &mut out,
         );
         assert_eq!(out.len(), 2);
+        assert_eq!(out[0].triangle, triangles[1].unwrap().0);
         for a in &out {
             assert_eq!(a.stiffness, 5.0);
             let force = a.force(&positions);
