@@ -119,6 +119,10 @@ pub struct SubmitArgs {
     /// inner fit here and each frame's trials through the worker pool.
     #[arg(long)]
     pub whole_trials: bool,
+    /// Look-ahead weights of the inner fit that gives the result: one fit over every frame
+    /// per weight, the one with the lowest error kept (default 0.5,1,2,3).
+    #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = parse_weight)]
+    pub lookaheads: Vec<f64>,
 }
 
 #[derive(Debug, Args)]
@@ -393,6 +397,20 @@ pub struct FitArgs {
     /// inner fit here and each frame's trials through the worker pool.
     #[arg(long)]
     pub whole_trials: bool,
+    /// Look-ahead weights of the inner fit that gives the result: one fit over every frame
+    /// per weight, the one with the lowest error kept (default 0.5,1,2,3).
+    #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = parse_weight)]
+    pub lookaheads: Vec<f64>,
+}
+
+/// Parses a look-ahead weight: finite and at least 0.
+fn parse_weight(text: &str) -> Result<f64, String> {
+    let w: f64 = text.parse().map_err(|e| format!("{text:?}: {e}"))?;
+    if w.is_finite() && w >= 0.0 {
+        Ok(w)
+    } else {
+        Err(format!("{text}: must be finite and >= 0"))
+    }
 }
 
 /// Parses `W,H` with both at least 1.

@@ -105,6 +105,7 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             abandon_above: None,
             step: None,
             guide: Vec::new(),
+            lookahead: None,
         }],
     }
 }
@@ -720,6 +721,31 @@ async fn evaluate_with_a_nan_fabric_names_the_candidates_field() {
         nan,
         Code::InvalidArgument,
         &["candidates[0].fabric.stretch"],
+    )
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn negative_or_nan_look_ahead_weights_name_options_lookaheads() {
+    for (weights, needle) in [
+        (vec![0.5, -1.0], "options.lookaheads[1]"),
+        (vec![f64::NAN], "options.lookaheads[0]"),
+        (vec![1.0; 9], "options.lookaheads: at most 8"),
+    ] {
+        let options = |r: &mut pb::SubmitJobRequest| {
+            r.options.as_mut().expect("options").lookaheads = weights;
+        };
+        rejects_submission(options, &[needle]).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn evaluate_with_a_negative_look_ahead_names_the_candidates_lookahead() {
+    let negative = |r: &mut pb::EvaluateRequest| r.candidates[0].lookahead = Some(-0.5);
+    worker_rejects(
+        negative,
+        Code::InvalidArgument,
+        &["candidates[0].lookahead"],
     )
     .await;
 }

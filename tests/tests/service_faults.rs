@@ -37,6 +37,7 @@ fn options() -> pb::JobOptions {
         continuation: None,
         adaptive_step: None,
         guide: None,
+        lookaheads: Vec::new(),
     }
 }
 

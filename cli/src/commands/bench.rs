@@ -163,6 +163,14 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             pull: None,
         },
         Variant {
+            name: "one look-ahead",
+            config: FitConfig {
+                lookaheads: vec![base.inner.lookahead],
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
             name: "silhouette pull",
             config: base.clone(),
             pull: Some(SilhouettePull {

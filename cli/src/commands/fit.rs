@@ -35,6 +35,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             continuation: Some(!args.no_continuation),
             adaptive_step: Some(args.adaptive_step),
             guide: Some(!args.no_guide),
+            lookaheads: args.lookaheads.clone(),
         },
     )?;
     let result = runtime()?.block_on(async {

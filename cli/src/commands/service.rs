@@ -95,6 +95,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             continuation: Some(!args.no_continuation),
             adaptive_step: None,
             guide: None,
+            lookaheads: args.lookaheads.clone(),
         },
     )?;
     runtime()?.block_on(async {

@@ -1,5 +1,8 @@
 use crate::apps::AppsConfig;
 
+/// Default [`FitConfig::lookaheads`].
+pub const DEFAULT_LOOKAHEADS: [f64; 4] = [0.5, 1.0, 2.0, 3.0];
+
 /// Settings of the two-layer fit. Plain data with defaults that suit the lift-corner scenes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitConfig {
@@ -28,6 +31,10 @@ pub struct FitConfig {
     /// Fit the fabric to a growing prefix of the frames instead of to all of them at once.
     /// Default on; `None` runs one outer search over every frame.
     pub continuation: Option<Continuation>,
+    /// Look-ahead weights of the inner fit that gives the result (the best fabric's fit
+    /// over every frame, and each stage's): one fit per weight, run at once, the one with the
+    /// lowest total error kept. Default 0.5, 1, 2, 3; empty: `InnerConfig::lookahead` alone.
+    pub lookaheads: Vec<f64>,
 }
 
 /// Continuation over frames: the outer search first fits the fabric to the first
@@ -66,6 +73,16 @@ pub fn followed_frames(frame_errors: &[f64], lost_error: f64) -> usize {
 }
 
 impl FitConfig {
+    /// The look-ahead weights of the fits over every frame: `lookaheads`, or the frame
+    /// searches' own weight when there are none.
+    pub fn final_lookaheads(&self) -> Vec<f64> {
+        if self.lookaheads.is_empty() {
+            vec![self.inner.lookahead]
+        } else {
+            self.lookaheads.clone()
+        }
+    }
+
     /// The frame error above which a fit has lost the cloth: the continuation's, or its
     /// default without continuation.
     pub fn lost_error(&self) -> f64 {
@@ -148,6 +165,7 @@ impl Default for FitConfig {
             guide: true,
             frames: None,
             continuation: Some(Continuation::default()),
+            lookaheads: DEFAULT_LOOKAHEADS.to_vec(),
         }
     }
 }

@@ -74,8 +74,13 @@ pub async fn fit_frames_with(
         pose,
         frames,
         abandon_above,
+        lookahead,
         ..
     } = *trial;
+    let config = &InnerConfig {
+        lookahead: lookahead.unwrap_or(config.lookahead),
+        ..config.clone()
+    };
     let start = ClothState::at_rest(scene.grid.flat_positions(&pose));
     let rest: Vec<Vec3> = scene
         .driven
@@ -714,6 +719,30 @@ mod tests {
             assert!(off < 0.003, "frame {frame} is {off} m off");
         }
         assert_fewer_simulations(&guided, &predicted, "the guide");
+    }
+
+    #[test]
+    fn a_trials_look_ahead_weight_replaces_the_settings() {
+        let frames = 20;
+        let data = super::super::small_lift_corner(frames);
+        let settings = |lookahead| InnerConfig {
+            lookahead,
+            ..InnerConfig::default()
+        };
+        let weighted = |w| Trial {
+            lookahead: Some(w),
+            ..Trial::new(data.scene.fabric, Pose::default(), frames)
+        };
+        let fit = |trial: &Trial, config: &InnerConfig| {
+            fit_trial(&Follow(swing), &data, trial, config).driven
+        };
+        let plain = Trial::new(data.scene.fabric, Pose::default(), frames);
+        // On the swing, the constant-velocity look-ahead moves each frame's optimum, so the
+        // weight shows in the motion found.
+        assert_ne!(fit(&plain, &settings(0.0)), fit(&plain, &settings(2.0)));
+        for w in [0.0, 2.0] {
+            assert_eq!(fit(&weighted(w), &settings(0.5)), fit(&plain, &settings(w)));
+        }
     }
 
     #[test]

@@ -26,6 +26,8 @@ pub struct Trial {
     /// The driven motion a fit of a nearby fabric found, `guide[frame][point]`: each frame it
     /// covers starts its search there, with the shorter `InnerConfig::guided_step`.
     pub guide: Option<Arc<Guide>>,
+    /// The weight of each frame search's look-ahead, when not `InnerConfig::lookahead`.
+    pub lookahead: Option<f64>,
 }
 
 /// Driven positions per frame, `guide[frame][point]`.
@@ -40,6 +42,7 @@ impl Trial {
             frames,
             abandon_above: None,
             guide: None,
+            lookahead: None,
         }
     }
 }

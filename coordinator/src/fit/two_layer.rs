@@ -1,3 +1,4 @@
+use std::cmp::Ordering::Less;
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -146,11 +147,12 @@ async fn fit_async(
     let fabric_at = |x: &[f64]| fabric_at(scene, x);
 
     if variables.is_empty() {
-        let outcome = runner.run(Trial::new(scene.fabric, pose, frames)).await;
+        let trial = Trial::new(scene.fabric, pose, frames);
+        let (outcome, evaluations) = best_lookahead(runner, trial, config, None).await;
+        inner_evaluations += evaluations;
         if let Some(reason) = outcome.failure.clone() {
             return Err(FitError::NoCompleteFit { reason });
         }
-        inner_evaluations += outcome.evaluations;
         let best = complete(scene, &observations, &scene.fabric, &pose, outcome)?;
         return Ok(FitOutcome {
             fabric: scene.fabric,
@@ -221,13 +223,14 @@ async fn fit_async(
             evaluations: outer_evaluations,
             elapsed: started.elapsed(),
         };
+        let stage_guide = guide.take();
         let stage = OuterStage {
             runner,
             fabric_at: &fabric_at,
             pose,
             frames: stage_frames,
             early_abandon: config.early_abandon,
-            guide: guide.take(),
+            guide: stage_guide.clone(),
             cancel: Arc::clone(&cancel),
         };
         info!(stage = k, frames = stage_frames, "outer search");
@@ -250,7 +253,20 @@ async fn fit_async(
         let Some((fabric, outcome)) = tally.best else {
             break;
         };
-        if stage_frames == frames || cancel.load(Ordering::Relaxed) {
+        if cancel.load(Ordering::Relaxed) {
+            best = Some((fabric, outcome));
+            break;
+        }
+        if stage_frames == frames {
+            // The search's best is the fit with the search's own look-ahead; the others
+            // start from the same guide.
+            let trial = Trial {
+                guide: stage_guide,
+                ..Trial::new(fabric, pose, frames)
+            };
+            let known = (config.inner.lookahead, outcome);
+            let (outcome, evaluations) = best_lookahead(runner, trial, config, Some(known)).await;
+            inner_evaluations += evaluations;
             best = Some((fabric, outcome));
             break;
         }
@@ -265,8 +281,8 @@ async fn fit_async(
                 .then(|| followed_motion(&outcome, config.lost_error())),
             ..Trial::new(fabric, pose, frames)
         };
-        let whole = runner.run(whole).await;
-        inner_evaluations += whole.evaluations;
+        let (whole, evaluations) = best_lookahead(runner, whole, config, None).await;
+        inner_evaluations += evaluations;
         if let Some(reason) = whole.failure.clone() {
             return Err(FitError::NoCompleteFit { reason });
         }
@@ -303,6 +319,61 @@ async fn fit_async(
         wall: started.elapsed(),
         cancelled: cancel.load(Ordering::Relaxed),
     })
+}
+
+/// The inner fit of `trial` with each of `config.lookaheads` as its look-ahead weight, all at
+/// once, keeping the one with the lowest total error (the first of equals), and the
+/// simulations run. `known` is the fit with one of the weights, already run. Which frames a
+/// frame-by-frame fit of a swing loses is chaotic in that weight, and a fit that lost the
+/// cloth scores far worse on the fit cameras than one that followed it.
+async fn best_lookahead(
+    runner: &impl TrialRunner,
+    trial: Trial,
+    config: &FitConfig,
+    known: Option<(f64, TrialOutcome)>,
+) -> (TrialOutcome, u64) {
+    let weights = config.final_lookaheads();
+    let runs = weights
+        .iter()
+        .filter(|&&w| known.as_ref().is_none_or(|(k, _)| *k != w))
+        .map(|&w| {
+            let trial = Trial {
+                lookahead: Some(w),
+                ..trial.clone()
+            };
+            async move { (w, runner.run(trial).await) }
+        });
+    let ran = futures::future::join_all(runs).await;
+    let evaluations = ran.iter().map(|(_, o)| o.evaluations).sum();
+    let (weight, best) = known
+        .into_iter()
+        .chain(ran)
+        .map(|(w, o)| {
+            info!(
+                lookahead = w,
+                total_error = o.total_error,
+                "inner fit over every frame"
+            );
+            (w, o)
+        })
+        .min_by(|a, b| rank(&a.1).partial_cmp(&rank(&b.1)).unwrap_or(Less))
+        .expect("at least one look-ahead weight");
+    info!(
+        lookahead = weight,
+        "kept the inner fit with the lowest error"
+    );
+    (best, evaluations)
+}
+
+/// How a fit ranks among fits of the same frames, lowest first: a fit cut short (cancelled)
+/// after every complete one, a failed one last.
+fn rank(outcome: &TrialOutcome) -> (bool, f64) {
+    let error = if outcome.failure.is_some() || outcome.total_error.is_nan() {
+        f64::INFINITY
+    } else {
+        outcome.total_error
+    };
+    (outcome.abandoned_at.is_some(), error)
 }
 
 /// `outcome`'s driven motion up to the first frame it lost: a lost motion is no start.
@@ -621,9 +692,11 @@ mod tests {
             assert!(first.guide.is_none());
             let start = super::super::small_lift_corner(1).scene.fabric;
             assert!((first.fabric.stretch / start.stretch - 1.0).abs() < 1e-12);
+            // Beside them, the best fabric's fits with the other look-ahead weights.
+            let others = FitConfig::default().lookaheads.len() as u64 - 1;
             assert_eq!(
                 trials.len() as u64,
-                outcome.outer_evaluations + u64::from(guide)
+                outcome.outer_evaluations + u64::from(guide) + others
             );
             for (k, (trial, _)) in trials.iter().enumerate().skip(1) {
                 match &trial.guide {
@@ -635,6 +708,73 @@ mod tests {
                     None => assert!(!guide, "trial {k} has no guide"),
                 }
             }
+        }
+    }
+
+    /// `LostTail` with an error per frame that grows with the look-ahead weight's distance
+    /// from 2; with weight 3 it fails, scoring nothing.
+    struct Weighted {
+        runner: LostTail,
+        trials: Mutex<Vec<(Trial, TrialOutcome)>>,
+    }
+
+    impl TrialRunner for Weighted {
+        fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
+            let w = trial
+                .lookahead
+                .unwrap_or(FitConfig::default().inner.lookahead);
+            let mut outcome = (self.runner.run(trial.clone()))
+                .now_or_never()
+                .expect("the stand-in answers at once");
+            for e in &mut outcome.frame_errors {
+                *e += 0.01 * (w - 2.0).abs();
+            }
+            outcome.total_error = outcome.frame_errors.iter().sum();
+            if w == 3.0 {
+                outcome = TrialOutcome {
+                    total_error: 0.0,
+                    ..TrialOutcome::failed("diverged")
+                };
+            }
+            self.trials.lock().unwrap().push((trial, outcome.clone()));
+            std::future::ready(outcome)
+        }
+    }
+
+    #[test]
+    fn the_fit_over_every_frame_keeps_the_look_ahead_with_the_lowest_error() {
+        for continuation in [None, Some(Continuation::default())] {
+            let runner = Weighted {
+                runner: lost_tail(),
+                trials: Mutex::new(Vec::new()),
+            };
+            let config = FitConfig {
+                continuation,
+                ..FitConfig::default()
+            };
+            let outcome = fit_by(&runner, config);
+            let trials = runner.trials.into_inner().unwrap();
+            // The search's candidates use the frame searches' own weight; the fits of the
+            // best fabric over every frame try the others, from the same guide.
+            let weighted: Vec<_> = trials
+                .iter()
+                .filter(|(t, _)| t.lookahead.is_some())
+                .collect();
+            let weights: Vec<f64> = weighted.iter().filter_map(|(t, _)| t.lookahead).collect();
+            assert!(
+                weights.ends_with(&[1.0, 2.0, 3.0]) || weights.ends_with(&[0.5, 1.0, 2.0, 3.0]),
+                "{weights:?}"
+            );
+            let (kept, kept_outcome) = weighted
+                .iter()
+                .rev()
+                .find(|(t, _)| t.lookahead == Some(2.0))
+                .expect("a fit with weight 2");
+            assert_eq!(outcome.fabric, kept.fabric);
+            assert_eq!(outcome.best.frame_errors, kept_outcome.frame_errors);
+            // Every trial's simulations are counted.
+            let simulated: u64 = trials.iter().map(|(_, o)| o.evaluations).sum();
+            assert_eq!(outcome.inner_evaluations, simulated);
         }
     }
 

@@ -247,7 +247,7 @@ impl Jobs {
                 decode_scene(&bundle).map_err(|e| e.message().to_string())?
             }
         };
-        let options = stored.options.unwrap_or_default();
+        let options = stored.options.clone().unwrap_or_default();
         let config = fit_config(&options);
         let base = stored.job.clone().unwrap_or_default();
         let started = Instant::now();
@@ -455,6 +455,9 @@ pub fn state_name(state: i32) -> &'static str {
     }
 }
 
+/// Most look-ahead weights a job may ask for: each is a whole inner fit.
+const MAX_LOOKAHEADS: usize = 8;
+
 fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
     if let Some(f) = o.frames {
         if f == 0 || f > scene_frames {
@@ -467,6 +470,22 @@ fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
         return Err(Status::invalid_argument(
             "options.max_evaluations: must be >= 1",
         ));
+    }
+    if o.lookaheads.len() > MAX_LOOKAHEADS {
+        return Err(Status::invalid_argument(format!(
+            "options.lookaheads: at most {MAX_LOOKAHEADS}, got {}",
+            o.lookaheads.len()
+        )));
+    }
+    if let Some((k, w)) = o
+        .lookaheads
+        .iter()
+        .enumerate()
+        .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
+    {
+        return Err(Status::invalid_argument(format!(
+            "options.lookaheads[{k}]: must be finite and >= 0, got {w}"
+        )));
     }
     Ok(())
 }
@@ -497,6 +516,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     }
     if o.continuation == Some(false) {
         config.continuation = None;
+    }
+    if !o.lookaheads.is_empty() {
+        config.lookaheads.clone_from(&o.lookaheads);
     }
     config
 }

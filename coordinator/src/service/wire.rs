@@ -79,6 +79,7 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
             .flat_map(|g| g.iter().flatten())
             .map(pb::Vec3::from)
             .collect(),
+        lookahead: t.lookahead,
     }
 }
 
@@ -98,12 +99,22 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         Some(b) if b.is_nan() => return Err(ConversionError::new("abandon_above", "is NaN")),
         other => other,
     };
+    let lookahead = match c.lookahead {
+        Some(w) if !(w.is_finite() && w >= 0.0) => {
+            return Err(ConversionError::new(
+                "lookahead",
+                format!("must be finite and >= 0, got {w}"),
+            ))
+        }
+        other => other,
+    };
     Ok(Trial {
         fabric,
         pose,
         frames: c.frames,
         abandon_above,
         guide: guide(&c.guide, scene.driven.len(), c.frames)?.map(Arc::new),
+        lookahead,
     })
 }
 
@@ -276,6 +287,7 @@ pub fn step_candidate(
         frames: step.frame + 1,
         abandon_above: None,
         guide: Vec::new(),
+        lookahead: None,
         step: Some(pb::FrameStep {
             frame: step.frame,
             state_id,
