@@ -158,6 +158,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                     lookahead: 0.0,
                     ..base.inner.clone()
                 },
+                lookaheads: vec![0.0],
                 ..base.clone()
             },
             pull: None,
