@@ -33,7 +33,9 @@ pub struct FitConfig {
     pub continuation: Option<Continuation>,
     /// Look-ahead weights of the inner fit that gives the result (the best fabric's fit
     /// over every frame, and each stage's): one fit per weight, run at once, the one with the
-    /// lowest total error kept. Default 0.5, 1, 2, 3; empty: `InnerConfig::lookahead` alone.
+    /// lowest total error kept. A stage that covers every frame already has its search's
+    /// best fit, at `InnerConfig::lookahead`, which competes too. Default 0.5, 1, 2, 3;
+    /// empty: `InnerConfig::lookahead` alone.
     pub lookaheads: Vec<f64>,
 }
 

@@ -1,4 +1,3 @@
-use std::cmp::Ordering::Less;
 use std::future::Future;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -345,18 +344,17 @@ async fn best_lookahead(
         });
     let ran = futures::future::join_all(runs).await;
     let evaluations = ran.iter().map(|(_, o)| o.evaluations).sum();
-    let (weight, best) = known
+    let fits: Vec<(f64, TrialOutcome)> = known.into_iter().chain(ran).collect();
+    for (w, o) in &fits {
+        info!(
+            lookahead = w,
+            total_error = o.total_error,
+            "inner fit over every frame"
+        );
+    }
+    let (weight, best) = fits
         .into_iter()
-        .chain(ran)
-        .map(|(w, o)| {
-            info!(
-                lookahead = w,
-                total_error = o.total_error,
-                "inner fit over every frame"
-            );
-            (w, o)
-        })
-        .min_by(|a, b| rank(&a.1).partial_cmp(&rank(&b.1)).unwrap_or(Less))
+        .min_by(|a, b| ranked(&a.1, &b.1))
         .expect("at least one look-ahead weight");
     info!(
         lookahead = weight,
@@ -365,15 +363,17 @@ async fn best_lookahead(
     (best, evaluations)
 }
 
-/// How a fit ranks among fits of the same frames, lowest first: a fit cut short (cancelled)
-/// after every complete one, a failed one last.
-fn rank(outcome: &TrialOutcome) -> (bool, f64) {
-    let error = if outcome.failure.is_some() || outcome.total_error.is_nan() {
-        f64::INFINITY
-    } else {
-        outcome.total_error
+/// Orders fits of the same frames, best first: by total error, a fit cut short (cancelled)
+/// after every complete one and a failed one last.
+fn ranked(a: &TrialOutcome, b: &TrialOutcome) -> std::cmp::Ordering {
+    let error = |o: &TrialOutcome| {
+        if o.failure.is_some() || o.total_error.is_nan() {
+            f64::INFINITY
+        } else {
+            o.total_error
+        }
     };
-    (outcome.abandoned_at.is_some(), error)
+    (a.abandoned_at.is_some().cmp(&b.abandoned_at.is_some())).then(error(a).total_cmp(&error(b)))
 }
 
 /// `outcome`'s driven motion up to the first frame it lost: a lost motion is no start.
