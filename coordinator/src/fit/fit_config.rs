@@ -1,7 +1,7 @@
 use crate::apps::AppsConfig;
 
 /// Default [`FitConfig::lookaheads`].
-pub const DEFAULT_LOOKAHEADS: [f64; 4] = [0.5, 1.0, 2.0, 3.0];
+const DEFAULT_LOOKAHEADS: [f64; 4] = [0.5, 1.0, 2.0, 3.0];
 
 /// Settings of the two-layer fit. Plain data with defaults that suit the lift-corner scenes.
 #[derive(Clone, Debug, PartialEq)]
