@@ -477,15 +477,9 @@ fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
             o.lookaheads.len()
         )));
     }
-    if let Some((k, w)) = o
-        .lookaheads
-        .iter()
-        .enumerate()
-        .find(|(_, w)| !(w.is_finite() && **w >= 0.0))
-    {
-        return Err(Status::invalid_argument(format!(
-            "options.lookaheads[{k}]: must be finite and >= 0, got {w}"
-        )));
+    for (k, &w) in o.lookaheads.iter().enumerate() {
+        wire::non_negative(w, &format!("options.lookaheads[{k}]"))
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
     }
     Ok(())
 }

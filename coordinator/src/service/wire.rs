@@ -34,18 +34,6 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
             }
         })
     };
-    let non_negative = |v: f64, field: &str| {
-        finite(v, field).and_then(|v| {
-            if v >= 0.0 {
-                Ok(v)
-            } else {
-                Err(ConversionError::new(
-                    field,
-                    format!("must be >= 0, got {v}"),
-                ))
-            }
-        })
-    };
     if s.max_evaluations == 0 {
         return Err(ConversionError::new("max_evaluations", "must be >= 1"));
     }
@@ -62,6 +50,20 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
         warm_start: s.warm_start,
         smoothness: non_negative(s.smoothness, "smoothness")?,
         lookahead: non_negative(s.lookahead, "lookahead")?,
+    })
+}
+
+/// `v` when it is finite and at least 0, else an error naming `field`.
+pub fn non_negative(v: f64, field: &str) -> Result<f64, ConversionError> {
+    finite(v, field).and_then(|v| {
+        if v >= 0.0 {
+            Ok(v)
+        } else {
+            Err(ConversionError::new(
+                field,
+                format!("must be >= 0, got {v}"),
+            ))
+        }
     })
 }
 
@@ -99,15 +101,10 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         Some(b) if b.is_nan() => return Err(ConversionError::new("abandon_above", "is NaN")),
         other => other,
     };
-    let lookahead = match c.lookahead {
-        Some(w) if !(w.is_finite() && w >= 0.0) => {
-            return Err(ConversionError::new(
-                "lookahead",
-                format!("must be finite and >= 0, got {w}"),
-            ))
-        }
-        other => other,
-    };
+    let lookahead = c
+        .lookahead
+        .map(|w| non_negative(w, "lookahead"))
+        .transpose()?;
     Ok(Trial {
         fabric,
         pose,
