@@ -123,6 +123,10 @@ pub struct SubmitArgs {
     /// per weight, the one with the lowest error kept (default 0.5,1,2,3).
     #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = parse_weight)]
     pub lookaheads: Vec<f64>,
+    /// Particles along a side of the cloth the outer search simulates, when fewer than the
+    /// scene's (the fits that give the result use the scene's grid); default: the scene's.
+    #[arg(long, value_parser = parse_search_resolution)]
+    pub search_resolution: Option<u32>,
 }
 
 #[derive(Debug, Args)]
@@ -401,6 +405,19 @@ pub struct FitArgs {
     /// per weight, the one with the lowest error kept (default 0.5,1,2,3).
     #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = parse_weight)]
     pub lookaheads: Vec<f64>,
+    /// Particles along a side of the cloth the outer search simulates, when fewer than the
+    /// scene's (the fits that give the result use the scene's grid); default: the scene's.
+    #[arg(long, value_parser = parse_search_resolution)]
+    pub search_resolution: Option<u32>,
+}
+
+/// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.
+fn parse_search_resolution(text: &str) -> Result<u32, String> {
+    match text.parse::<u32>() {
+        Ok(1) => Err("must be 0 (the scene's grid) or >= 2, got 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("{text:?}: {e}")),
+    }
 }
 
 /// Parses a look-ahead weight: finite and at least 0.

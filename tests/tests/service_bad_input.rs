@@ -106,6 +106,7 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             step: None,
             guide: Vec::new(),
             lookahead: None,
+            coarse: None,
         }],
     }
 }
@@ -748,6 +749,55 @@ async fn evaluate_with_a_negative_look_ahead_names_the_candidates_lookahead() {
         &["candidates[0].lookahead"],
     )
     .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_search_resolution_of_one_names_options_search_resolution() {
+    let one = |r: &mut pb::SubmitJobRequest| {
+        r.options.as_mut().expect("options").search_resolution = Some(1);
+    };
+    rejects_submission(one, &["options.search_resolution", ">= 2"]).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn evaluate_with_a_one_particle_grid_names_the_candidates_coarse() {
+    let one = |r: &mut pb::EvaluateRequest| r.candidates[0].coarse = Some(1);
+    worker_rejects(one, Code::InvalidArgument, &["candidates[0].coarse"]).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_coarse_step_takes_and_keeps_the_coarse_grids_state() {
+    let (_worker, mut client, scene_id) = loaded_worker().await;
+    // The scene's 6 × 6 state is not a 4 × 4 grid's.
+    let mut fine_state = step_evaluation(&scene_id);
+    fine_state.candidates[0].coarse = Some(4);
+    assert_rejected(
+        client.evaluate(fine_state).await,
+        Code::InvalidArgument,
+        &["candidates[0].step.state"],
+    );
+    let data = decode_scene(&scene()).expect("the tiny scene decodes");
+    let coarse = data.scene.coarsened(4).expect("a 4 × 4 grid");
+    let start = ClothState::at_rest(coarse.grid.flat_positions(&Pose::default()));
+    let state = pb::ClothState::from(&start);
+    let mut request = step_evaluation(&scene_id);
+    request.candidates[0].coarse = Some(4);
+    let step = request.candidates[0].step.as_mut().expect("a step");
+    step.targets = coarse
+        .driven
+        .iter()
+        .map(|d| pb::Vec3::from(&start.positions[d.index]))
+        .collect();
+    (step.state_id, step.state) = (content_id(&state), Some(state));
+    let result = client
+        .evaluate(request)
+        .await
+        .expect("a coarse step")
+        .into_inner()
+        .results
+        .remove(0);
+    let kept = result.step.and_then(|s| s.state).expect("the kept state");
+    assert_eq!(kept.positions.len(), 3 * 16);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

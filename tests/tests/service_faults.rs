@@ -38,6 +38,7 @@ fn options() -> pb::JobOptions {
         adaptive_step: None,
         guide: None,
         lookaheads: Vec::new(),
+        search_resolution: None,
     }
 }
 
@@ -234,6 +235,31 @@ fn whole_trials_on_the_workers_give_the_same_result_as_frame_steps() {
         };
         let id = submit_with(port, whole).await;
         assert_same_fit(&finished_result(port, &id).await, reference());
+    });
+}
+
+#[test]
+fn a_coarse_search_on_worker_processes_gives_the_in_process_result() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let (port, _coordinator, _workers) =
+        cluster(dir.path(), 2, NORMAL_TIMEOUT_MS, NORMAL_DEADLINE_S);
+    let coarse = pb::JobOptions {
+        search_resolution: Some(5),
+        ..options()
+    };
+    let data = decode_scene(&scene().1).expect("scene decodes");
+    let config = fit_config(&coarse);
+    let expected = fit_local(&data, &config, |_| {}, Arc::new(AtomicBool::new(false)))
+        .expect("fits in process");
+    let expected = fit_result(&expected);
+    // The search ran on another cloth than the scene's: the result differs from the
+    // scene-grid fit's, and has the scene's particles.
+    assert_ne!(expected.frame_errors, reference().frame_errors);
+    assert_eq!(expected.positions.len(), reference().positions.len());
+    runtime().block_on(async {
+        let id = submit_with(port, coarse).await;
+        assert_same_fit(&finished_result(port, &id).await, &expected);
     });
 }
 

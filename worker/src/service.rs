@@ -242,7 +242,7 @@ fn step_here(
     start: &ClothState,
     id: u64,
 ) -> pb::CandidateResult {
-    let (key, mut evaluator) = cache.evaluator(scene_id, scene, &step.fabric, &step.pose);
+    let (key, mut evaluator) = cache.evaluator(scene_id, scene, step);
     let value = run_step(
         &mut evaluator,
         step.frame,

@@ -5,10 +5,9 @@
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use clothfit_cloth::dynamics::ClothState;
-use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::pipeline::FrameEvaluator;
 use clothfit_coordinator::fit::Trial;
-use clothfit_coordinator::service::wire;
+use clothfit_coordinator::service::wire::{self, StepInput};
 use lru::LruCache;
 
 use crate::scene_cache::LoadedScene;
@@ -76,21 +75,27 @@ impl StepCache {
         lock(&self.states).by_id.len()
     }
 
-    /// An evaluator for `fabric` from `pose` in `scene`: an idle one when there is one.
+    /// An evaluator for `step`'s fabric, pose and grid in `scene`: an idle one when there
+    /// is one.
     pub fn evaluator(
         &self,
         scene_id: &str,
         scene: &LoadedScene,
-        fabric: &Fabric,
-        pose: &Pose,
+        step: &StepInput,
     ) -> (String, FrameEvaluator) {
-        let key = evaluator_key(scene_id, fabric, pose);
+        let trial = Trial {
+            coarse: step.coarse,
+            ..Trial::new(step.fabric, step.pose, 0)
+        };
+        // Every bit of what the evaluator is built from: a step restores the whole cloth
+        // state, so an evaluator reused for the key gives the same bits as a new one.
+        let key = format!("{scene_id}/{}", wire::trial_key(&trial));
         let idle = lock(&self.evaluators).get_mut(&key).and_then(Vec::pop);
         let evaluator = idle.unwrap_or_else(|| {
             FrameEvaluator::new(
-                &scene.data.scene,
-                fabric,
-                pose,
+                &trial.simulated(&scene.data.scene),
+                &step.fabric,
+                &step.pose,
                 Arc::clone(&scene.observations),
             )
         });
@@ -107,13 +112,6 @@ impl StepCache {
             }
         }
     }
-}
-
-/// Every bit of what an evaluator is built from (a step restores the whole cloth state, so
-/// an evaluator reused for the same key gives the same bits as a new one).
-fn evaluator_key(scene_id: &str, fabric: &Fabric, pose: &Pose) -> String {
-    let trial = Trial::new(*fabric, *pose, 0);
-    format!("{scene_id}/{}", wire::trial_key(&trial))
 }
 
 #[cfg(test)]

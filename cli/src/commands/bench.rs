@@ -172,6 +172,14 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             pull: None,
         },
         Variant {
+            name: "half-resolution search",
+            config: FitConfig {
+                search_resolution: u32::try_from(args.resolution.div_ceil(2).max(2)).ok(),
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
             name: "silhouette pull",
             config: base.clone(),
             pull: Some(SilhouettePull {

@@ -36,6 +36,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             adaptive_step: Some(args.adaptive_step),
             guide: Some(!args.no_guide),
             lookaheads: args.lookaheads.clone(),
+            search_resolution: args.search_resolution,
         },
     )?;
     let result = runtime()?.block_on(async {

@@ -96,6 +96,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             adaptive_step: None,
             guide: None,
             lookaheads: args.lookaheads.clone(),
+            search_resolution: args.search_resolution,
         },
     )?;
     runtime()?.block_on(async {

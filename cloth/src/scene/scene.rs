@@ -55,6 +55,45 @@ impl Scene {
         raw.validate(file)
     }
 
+    /// The scene on a cloth of at most `max_side` particles along each side, the grid's
+    /// aspect kept and each driven point moved to the particle nearest its place on the cloth;
+    /// `None` when the grid is no larger already, or when two driven points would share a
+    /// particle. Fabric parameters are resolution independent, so the coarse cloth moves
+    /// nearly as the scene's does, at a fraction of the cost of a step.
+    pub fn coarsened(&self, max_side: usize) -> Option<Scene> {
+        let (nu, nv) = (self.grid.nu, self.grid.nv);
+        let side = max_side.max(2);
+        if nu.max(nv) <= side {
+            return None;
+        }
+        let scale = side as Real / nu.max(nv) as Real;
+        let shrink = |n: usize| ((n as Real * scale).round() as usize).clamp(2, n);
+        let grid = ClothGrid::new(shrink(nu), shrink(nv), self.grid.width, self.grid.height);
+        let nearest = |k: usize, from: usize, to: usize| {
+            (k as Real * (to - 1) as Real / (from - 1) as Real).round() as usize
+        };
+        let mut driven: Vec<DrivenPoint> = Vec::with_capacity(self.driven.len());
+        for d in &self.driven {
+            let particle = (
+                nearest(d.particle.0, nu, grid.nu),
+                nearest(d.particle.1, nv, grid.nv),
+            );
+            if driven.iter().any(|p| p.particle == particle) {
+                return None;
+            }
+            driven.push(DrivenPoint {
+                particle,
+                index: grid.index(particle.0, particle.1),
+                trajectory: d.trajectory.clone(),
+            });
+        }
+        Some(Scene {
+            grid,
+            driven,
+            ..self.clone()
+        })
+    }
+
     /// The scene as `scene.toml` text that [`Scene::from_toml_str`] reads back to an equal
     /// scene (floats are written shortest-round-trip, so exactly).
     pub fn to_toml_string(&self) -> String {

@@ -937,3 +937,25 @@ fn silhouette_pull_rate_and_reach_are_checked() {
     assert_invalid_value(&err, "silhouette_pull.reach");
     rejected(&with_pull("rate = 1.0\nstiffness = 2.0"), &["stiffness"]);
 }
+
+#[test]
+fn a_coarsened_scene_keeps_the_aspect_and_the_driven_points_places() {
+    let text = edit("resolution = [5, 4]", "resolution = [21, 11]")
+        .replace("particle = [4, 3]", "particle = [20, 10]");
+    let fine = parse(&text).expect("scene parses");
+    let coarse = fine.coarsened(11).expect("a coarser grid");
+    assert_eq!((coarse.grid.nu, coarse.grid.nv), (11, 6));
+    assert_eq!((coarse.grid.width, coarse.grid.height), (1.0, 0.8));
+    let places: Vec<_> = coarse
+        .driven
+        .iter()
+        .map(|d| (d.particle, d.index))
+        .collect();
+    assert_eq!(places, [((0, 0), 0), ((10, 5), 65)]);
+    assert_eq!(coarse.driven[1].trajectory, fine.driven[1].trajectory);
+    assert_eq!(coarse.cameras, fine.cameras);
+    // No larger grid, and no grid where two driven points would meet.
+    assert_eq!(fine.coarsened(21), None);
+    let close = parse(&text.replace("particle = [0, 0]", "particle = [19, 10]")).unwrap();
+    assert_eq!(close.coarsened(11), None);
+}

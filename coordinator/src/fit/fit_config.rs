@@ -37,6 +37,16 @@ pub struct FitConfig {
     /// best fit, at `InnerConfig::lookahead`, which competes too. Default 0.5, 1, 2, 3;
     /// empty: `InnerConfig::lookahead` alone.
     pub lookaheads: Vec<f64>,
+    /// The outer search (its candidates, pilot and each stage's fits) simulates the cloth
+    /// with at most this many particles along a side ([`Trial::coarse`]); the fits over
+    /// every frame that give the result, and their look-aheads, use the scene's grid, from
+    /// the search's best motion. Fabric parameters are resolution independent, so a coarse
+    /// cloth ranks fabrics nearly as the scene's does at a fraction of the cost; which
+    /// fabric wins is still chaotic in it (see the README). Default `None`: the scene's grid
+    /// throughout.
+    ///
+    /// [`Trial::coarse`]: super::Trial::coarse
+    pub search_resolution: Option<u32>,
 }
 
 /// Continuation over frames: the outer search first fits the fabric to the first
@@ -168,6 +178,7 @@ impl Default for FitConfig {
             frames: None,
             continuation: Some(Continuation::default()),
             lookaheads: DEFAULT_LOOKAHEADS.to_vec(),
+            search_resolution: None,
         }
     }
 }

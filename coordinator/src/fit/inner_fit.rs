@@ -48,10 +48,11 @@ pub fn fit_frames(
     config: &InnerConfig,
     cancel: &AtomicBool,
 ) -> InnerFit {
-    let steps = LocalSteps::new(scene, &trial.fabric, &trial.pose, observations);
+    let scene = trial.simulated(scene);
+    let steps = LocalSteps::new(&scene, &trial.fabric, &trial.pose, observations);
     futures::executor::block_on(fit_frames_with(
         &steps,
-        scene,
+        &scene,
         observations,
         trial,
         config,
@@ -60,7 +61,7 @@ pub fn fit_frames(
 }
 
 /// [`fit_frames`] with each frame's trials run by `steps` (made for the trial's pose and
-/// fabric), which may run them anywhere and several at once; the search folds them in a fixed
+/// fabric, and `scene` as the trial simulates it), which may run them anywhere and several at once; the search folds them in a fixed
 /// order, so the fit is the same wherever they run.
 pub async fn fit_frames_with(
     steps: &impl FrameStepper,

@@ -1,6 +1,7 @@
 //! One outer evaluation as a unit of work that can run anywhere: here on a thread pool, or on
 //! a remote worker.
 
+use std::borrow::Cow;
 use std::future::Future;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -28,6 +29,9 @@ pub struct Trial {
     pub guide: Option<Arc<Guide>>,
     /// The weight of each frame search's look-ahead, when not `InnerConfig::lookahead`.
     pub lookahead: Option<f64>,
+    /// Simulate the scene's cloth with at most this many particles along a side
+    /// ([`Scene::coarsened`]); `None`, or a grid no larger already: the scene's own grid.
+    pub coarse: Option<u32>,
 }
 
 /// Driven positions per frame, `guide[frame][point]`.
@@ -43,7 +47,21 @@ impl Trial {
             abandon_above: None,
             guide: None,
             lookahead: None,
+            coarse: None,
         }
+    }
+
+    /// The scene as this trial simulates it.
+    pub fn simulated<'a>(&self, scene: &'a Scene) -> Cow<'a, Scene> {
+        simulated_scene(scene, self.coarse)
+    }
+}
+
+/// `scene` as a trial whose `coarse` is `coarse` simulates it.
+pub fn simulated_scene(scene: &Scene, coarse: Option<u32>) -> Cow<'_, Scene> {
+    match coarse.and_then(|side| scene.coarsened(side as usize)) {
+        Some(coarse) => Cow::Owned(coarse),
+        None => Cow::Borrowed(scene),
     }
 }
 

@@ -104,6 +104,18 @@ async fn fit_async(
     let observations = Arc::new(Observations::new(data));
     let frames = config.frames.unwrap_or(scene.frames).clamp(1, scene.frames);
     let mut inner_evaluations = 0;
+    // The search's trials simulate a coarser cloth where the scene's is finer (see
+    // `FitConfig::search_resolution`); the fits that give the result use the scene's.
+    let coarse = config
+        .search_resolution
+        .filter(|&side| scene.coarsened(side as usize).is_some());
+    if let Some(side) = coarse {
+        info!(
+            particles_per_side = side,
+            "the outer search simulates a coarser cloth"
+        );
+    }
+    let searched = |trial: Trial| Trial { coarse, ..trial };
 
     let (pose, pose_estimate) = match scene.initial {
         InitialPose::Known(pose) => (pose, None),
@@ -119,7 +131,7 @@ async fn fit_async(
             );
             let trials = candidates
                 .iter()
-                .map(|p| runner.run(Trial::new(scene.fabric, *p, trial_frames)));
+                .map(|p| runner.run(searched(Trial::new(scene.fabric, *p, trial_frames))));
             let outcomes = futures::future::join_all(trials).await;
             inner_evaluations += outcomes.iter().map(|o| o.evaluations).sum::<u64>();
             let best = candidates
@@ -211,7 +223,7 @@ async fn fit_async(
             // The pilot: the start's own motion, which every candidate of the stage then
             // starts from, so that they are compared from the same start.
             let pilot = runner
-                .run(Trial::new(fabric_at(&x), pose, stage_frames))
+                .run(searched(Trial::new(fabric_at(&x), pose, stage_frames)))
                 .await;
             inner_evaluations += pilot.evaluations;
             if pilot.failure.is_none() {
@@ -230,6 +242,7 @@ async fn fit_async(
             frames: stage_frames,
             early_abandon: config.early_abandon,
             guide: stage_guide.clone(),
+            coarse,
             cancel: Arc::clone(&cancel),
         };
         info!(stage = k, frames = stage_frames, "outer search");
@@ -252,7 +265,7 @@ async fn fit_async(
         let Some((fabric, outcome)) = tally.best else {
             break;
         };
-        if cancel.load(Ordering::Relaxed) {
+        if cancel.load(Ordering::Relaxed) || (stage_frames == frames && coarse.is_some()) {
             best = Some((fabric, outcome));
             break;
         }
@@ -274,12 +287,12 @@ async fn fit_async(
             frames, "the stage's best fabric over every frame"
         );
         // The stage's frames start from the best fabric's own motion.
-        let whole = Trial {
+        let whole = searched(Trial {
             guide: config
                 .guide
                 .then(|| followed_motion(&outcome, config.lost_error())),
             ..Trial::new(fabric, pose, frames)
-        };
+        });
         let (whole, evaluations) = best_lookahead(runner, whole, config, None).await;
         inner_evaluations += evaluations;
         if let Some(reason) = whole.failure.clone() {
@@ -301,10 +314,29 @@ async fn fit_async(
             None => break,
         }
     }
-    let Some((fabric, outcome)) = best else {
+    let Some((fabric, mut outcome)) = best else {
         let reason = failure.unwrap_or_else(|| "no evaluation completed".into());
         return Err(FitError::NoCompleteFit { reason });
     };
+    if coarse.is_some() && !cancel.load(Ordering::Relaxed) {
+        info!(
+            frames,
+            "the best fabric over every frame on the scene's cloth"
+        );
+        // From the search's best motion, as far as it followed the cloth.
+        let fine = Trial {
+            guide: config
+                .guide
+                .then(|| followed_motion(&outcome, config.lost_error())),
+            ..Trial::new(fabric, pose, frames)
+        };
+        let (fine, evaluations) = best_lookahead(runner, fine, config, None).await;
+        inner_evaluations += evaluations;
+        if let Some(reason) = fine.failure.clone() {
+            return Err(FitError::NoCompleteFit { reason });
+        }
+        outcome = fine;
+    }
     let best = complete(scene, &observations, &fabric, &pose, outcome)?;
     Ok(FitOutcome {
         fabric,
@@ -322,7 +354,8 @@ async fn fit_async(
 
 /// The inner fit of `trial` with each of `config.lookaheads` as its look-ahead weight, all at
 /// once, keeping the one with the lowest total error (the first of equals), and the
-/// simulations run. `known` is the fit with one of the weights, already run. Which frames a
+/// simulations run. `known` is the fit with one of the weights, already run: a fit whose
+/// running error passes its total cannot be kept, so it stops there. Which frames a
 /// frame-by-frame fit of a swing loses is chaotic in that weight, and a fit that lost the
 /// cloth scores far worse on the fit cameras than one that followed it.
 async fn best_lookahead(
@@ -332,12 +365,17 @@ async fn best_lookahead(
     known: Option<(f64, TrialOutcome)>,
 ) -> (TrialOutcome, u64) {
     let weights = config.final_lookaheads();
+    let bound = known
+        .as_ref()
+        .filter(|(_, o)| o.failure.is_none() && o.abandoned_at.is_none())
+        .map(|(_, o)| o.total_error);
     let runs = weights
         .iter()
         .filter(|&&w| known.as_ref().is_none_or(|(k, _)| *k != w))
         .map(|&w| {
             let trial = Trial {
                 lookahead: Some(w),
+                abandon_above: bound,
                 ..trial.clone()
             };
             async move { (w, runner.run(trial).await) }
@@ -446,6 +484,8 @@ struct OuterStage<'a, R, F> {
     early_abandon: bool,
     /// The driven motion every candidate's frame searches start from.
     guide: Option<Arc<Guide>>,
+    /// The trials' `coarse`.
+    coarse: Option<u32>,
     cancel: Arc<AtomicBool>,
 }
 
@@ -535,6 +575,7 @@ where
         let trial = Trial {
             abandon_above: stage.early_abandon.then_some(best),
             guide: stage.guide.clone(),
+            coarse: stage.coarse,
             ..Trial::new(fabric, stage.pose, stage.frames)
         };
         async move {
@@ -744,6 +785,7 @@ mod tests {
     #[test]
     fn the_fit_over_every_frame_keeps_the_look_ahead_with_the_lowest_error() {
         for continuation in [None, Some(Continuation::default())] {
+            let one_stage = continuation.is_none();
             let runner = Weighted {
                 runner: lost_tail(),
                 trials: Mutex::new(Vec::new()),
@@ -765,6 +807,17 @@ mod tests {
                 weights.ends_with(&[1.0, 2.0, 3.0]) || weights.ends_with(&[0.5, 1.0, 2.0, 3.0]),
                 "{weights:?}"
             );
+            // Bounded by the search's own fit where there is one (the stage covers every
+            // frame): a fit that passes it cannot be kept.
+            let known = trials
+                .iter()
+                .rev()
+                .find(|(t, o)| {
+                    t.lookahead.is_none() && t.fabric == outcome.fabric && o.abandoned_at.is_none()
+                })
+                .map(|(_, o)| o.total_error);
+            let bound = if one_stage { known } else { None };
+            assert!(weighted.iter().all(|(t, _)| t.abandon_above == bound));
             let (kept, kept_outcome) = weighted
                 .iter()
                 .rev()
@@ -775,6 +828,45 @@ mod tests {
             // Every trial's simulations are counted.
             let simulated: u64 = trials.iter().map(|(_, o)| o.evaluations).sum();
             assert_eq!(outcome.inner_evaluations, simulated);
+        }
+    }
+
+    #[test]
+    fn the_search_simulates_a_coarse_cloth_and_the_result_the_scenes() {
+        for continuation in [None, Some(Continuation::default())] {
+            let runner = Recorded {
+                runner: lost_tail(),
+                trials: Mutex::new(Vec::new()),
+            };
+            let config = FitConfig {
+                continuation,
+                search_resolution: Some(3),
+                ..FitConfig::default()
+            };
+            let outcome = fit_by(&runner, config);
+            let trials = runner.trials.into_inner().unwrap();
+            // The last trials are the result's fits, one per look-ahead weight, on the
+            // scene's 4 × 4 grid; every trial before them, the search's, on a 3 × 3 one.
+            let weights = FitConfig::default().lookaheads;
+            let (search, fine) = trials.split_at(trials.len() - weights.len());
+            assert!(search.len() > 10, "{} search trials", search.len());
+            assert!(search.iter().all(|(t, _)| t.coarse == Some(3)));
+            assert!(fine.iter().all(|(t, _)| t.coarse.is_none()));
+            let fine_weights: Vec<f64> = fine.iter().filter_map(|(t, _)| t.lookahead).collect();
+            assert_eq!(fine_weights, weights);
+            // They start from the motion of the search's best, the last stage's best fit.
+            let best = search
+                .iter()
+                .rev()
+                .find(|(t, o)| t.fabric == outcome.fabric && o.abandoned_at.is_none())
+                .expect("the best fabric's search trial");
+            for (t, _) in fine {
+                let guide = t.guide.as_deref().expect("a guide");
+                assert_eq!(*guide, best.1.driven[..FOLLOWED as usize]);
+            }
+            assert!(fine
+                .iter()
+                .any(|(_, o)| o.frame_errors == outcome.best.frame_errors));
         }
     }
 

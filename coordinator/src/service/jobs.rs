@@ -481,6 +481,11 @@ fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
         wire::non_negative(w, &format!("options.lookaheads[{k}]"))
             .map_err(|e| Status::invalid_argument(e.to_string()))?;
     }
+    if o.search_resolution == Some(1) {
+        return Err(Status::invalid_argument(
+            "options.search_resolution: must be 0 (the scene's grid) or >= 2, got 1",
+        ));
+    }
     Ok(())
 }
 
@@ -513,6 +518,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     }
     if !o.lookaheads.is_empty() {
         config.lookaheads.clone_from(&o.lookaheads);
+    }
+    if let Some(side) = o.search_resolution {
+        config.search_resolution = (side > 0).then_some(side);
     }
     config
 }

@@ -73,16 +73,18 @@ impl RemoteTrials {
     /// The trial's inner fit run here, its steps on the workers; `None` when a step was lost
     /// to the job's cancellation or the pool's shutdown.
     async fn run_in_steps(&self, trial: &Trial, steps: &FrameSteps) -> Option<pb::CandidateResult> {
+        let scene = trial.simulated(&steps.scene);
         let stepper = RemoteSteps {
             trials: self,
             fabric: pb::Fabric::from(&trial.fabric),
             pose: pb::Pose::from(&trial.pose),
-            particles: steps.scene.grid.len(),
+            coarse: trial.coarse,
+            particles: scene.grid.len(),
             lost: AtomicBool::new(false),
         };
         let fit = fit_frames_with(
             &stepper,
-            &steps.scene,
+            &scene,
             &steps.observations,
             trial,
             &steps.inner,
@@ -109,6 +111,8 @@ struct RemoteSteps<'a> {
     trials: &'a RemoteTrials,
     fabric: pb::Fabric,
     pose: pb::Pose,
+    /// The trial's `coarse`, which each step carries.
+    coarse: Option<u32>,
     particles: usize,
     /// Set when a step got no answer: the fit's outcome is then not the trial's.
     lost: AtomicBool,
@@ -121,7 +125,13 @@ impl FrameStepper for RemoteSteps<'_> {
         let request = pb::EvaluateRequest {
             scene_id: self.trials.scene_id.clone(),
             inner: Some(self.trials.inner),
-            candidates: vec![wire::step_candidate(id, &self.fabric, &self.pose, &step)],
+            candidates: vec![wire::step_candidate(
+                id,
+                &self.fabric,
+                &self.pose,
+                self.coarse,
+                &step,
+            )],
         };
         async move {
             let Some(result) = self.trials.dispatch(request).await else {

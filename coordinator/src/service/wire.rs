@@ -8,7 +8,7 @@ use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::scene::Scene;
 use clothfit_proto::{self as pb, content_id, finite, frames_of, required, ConversionError};
 
-use crate::fit::{FrameStep, Guide, InnerConfig, StepValue, Trial, TrialOutcome};
+use crate::fit::{simulated_scene, FrameStep, Guide, InnerConfig, StepValue, Trial, TrialOutcome};
 
 pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
     pb::InnerSettings {
@@ -82,6 +82,18 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
             .map(pb::Vec3::from)
             .collect(),
         lookahead: t.lookahead,
+        coarse: t.coarse,
+    }
+}
+
+/// A candidate's `coarse`, at least 2 when set.
+fn coarse(c: &pb::Candidate) -> Result<Option<u32>, ConversionError> {
+    match c.coarse {
+        Some(side) if side < 2 => Err(ConversionError::new(
+            "coarse",
+            format!("must be >= 2, got {side}"),
+        )),
+        other => Ok(other),
     }
 }
 
@@ -112,6 +124,7 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         abandon_above,
         guide: guide(&c.guide, scene.driven.len(), c.frames)?.map(Arc::new),
         lookahead,
+        coarse: coarse(c)?,
     })
 }
 
@@ -264,15 +277,24 @@ pub fn trial_key(t: &Trial) -> String {
         };
         key.push_str(&format!("-{}", content_id(&guide)));
     }
+    // Appended only when set, so that the keys of trials without them stay as they were.
+    if let Some(w) = t.lookahead {
+        key.push_str(&format!("-w{:016x}", w.to_bits()));
+    }
+    if let Some(side) = t.coarse {
+        key.push_str(&format!("-c{side}"));
+    }
     key
 }
 
-/// A frame step of the inner fit of `fabric` from `pose` as a candidate, its start state
-/// inline (the pool leaves it out for a worker that holds it).
+/// A frame step of the inner fit of `fabric` from `pose` (on the scene coarsened to
+/// `coarse`, when set) as a candidate, its start state inline (the pool leaves it out for a
+/// worker that holds it).
 pub fn step_candidate(
     id: u64,
     fabric: &pb::Fabric,
     pose: &pb::Pose,
+    coarse: Option<u32>,
     step: &FrameStep,
 ) -> pb::Candidate {
     let state = pb::ClothState::from(&step.start.state);
@@ -285,6 +307,7 @@ pub fn step_candidate(
         abandon_above: None,
         guide: Vec::new(),
         lookahead: None,
+        coarse,
         step: Some(pb::FrameStep {
             frame: step.frame,
             state_id,
@@ -302,6 +325,8 @@ pub fn step_candidate(
 pub struct StepInput {
     pub fabric: Fabric,
     pub pose: Pose,
+    /// The fit's `Trial::coarse`: the step simulates the scene coarsened to it.
+    pub coarse: Option<u32>,
     pub frame: u32,
     pub state_id: String,
     /// The start state when it came inline (its id checked).
@@ -318,6 +343,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
         Fabric::try_from(required(&c.fabric, "fabric")?).map_err(|e| e.within("fabric"))?;
     let pose = Pose::try_from(required(&c.pose, "pose")?).map_err(|e| e.within("pose"))?;
     let step = required(&c.step, "step")?;
+    let coarse = coarse(c)?;
     let within = |e: ConversionError| e.within("step");
     let last = if step.lookahead.is_empty() {
         scene.frames
@@ -371,7 +397,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
     let state = match &step.state {
         Some(wire) => {
             let state = wire
-                .to_core(scene.grid.len())
+                .to_core(simulated_scene(scene, coarse).grid.len())
                 .map_err(|e| within(e.within("state")))?;
             if content_id(wire) != step.state_id {
                 return Err(within(ConversionError::new(
@@ -386,6 +412,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
     Ok(StepInput {
         fabric,
         pose,
+        coarse,
         frame: step.frame,
         state_id: step.state_id.clone(),
         state,
