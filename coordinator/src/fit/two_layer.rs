@@ -286,18 +286,9 @@ async fn fit_async(
             stage = k,
             frames, "the stage's best fabric over every frame"
         );
-        // The stage's frames start from the best fabric's own motion.
-        let whole = searched(Trial {
-            guide: config
-                .guide
-                .then(|| followed_motion(&outcome, config.lost_error())),
-            ..Trial::new(fabric, pose, frames)
-        });
-        let (whole, evaluations) = best_lookahead(runner, whole, config, None).await;
+        let whole = searched(Trial::new(fabric, pose, frames));
+        let (whole, evaluations) = fit_every_frame(runner, whole, config, &outcome).await?;
         inner_evaluations += evaluations;
-        if let Some(reason) = whole.failure.clone() {
-            return Err(FitError::NoCompleteFit { reason });
-        }
         let next = config
             .continuation
             .as_ref()
@@ -323,18 +314,9 @@ async fn fit_async(
             frames,
             "the best fabric over every frame on the scene's cloth"
         );
-        // From the search's best motion, as far as it followed the cloth.
-        let fine = Trial {
-            guide: config
-                .guide
-                .then(|| followed_motion(&outcome, config.lost_error())),
-            ..Trial::new(fabric, pose, frames)
-        };
-        let (fine, evaluations) = best_lookahead(runner, fine, config, None).await;
+        let fine = Trial::new(fabric, pose, frames);
+        let (fine, evaluations) = fit_every_frame(runner, fine, config, &outcome).await?;
         inner_evaluations += evaluations;
-        if let Some(reason) = fine.failure.clone() {
-            return Err(FitError::NoCompleteFit { reason });
-        }
         outcome = fine;
     }
     let best = complete(scene, &observations, &fabric, &pose, outcome)?;
@@ -350,6 +332,27 @@ async fn fit_async(
         wall: started.elapsed(),
         cancelled: cancel.load(Ordering::Relaxed),
     })
+}
+
+/// [`best_lookahead`] of `trial` (over every frame) started from `from`'s motion as far as it
+/// followed the cloth, when guides are on; a fit that failed with every weight is no fit.
+async fn fit_every_frame(
+    runner: &impl TrialRunner,
+    trial: Trial,
+    config: &FitConfig,
+    from: &TrialOutcome,
+) -> Result<(TrialOutcome, u64), FitError> {
+    let trial = Trial {
+        guide: config
+            .guide
+            .then(|| followed_motion(from, config.lost_error())),
+        ..trial
+    };
+    let (outcome, evaluations) = best_lookahead(runner, trial, config, None).await;
+    match outcome.failure.clone() {
+        Some(reason) => Err(FitError::NoCompleteFit { reason }),
+        None => Ok((outcome, evaluations)),
+    }
 }
 
 /// The inner fit of `trial` with each of `config.lookaheads` as its look-ahead weight, all at
