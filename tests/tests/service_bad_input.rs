@@ -796,8 +796,18 @@ async fn a_coarse_step_takes_and_keeps_the_coarse_grids_state() {
         .into_inner()
         .results
         .remove(0);
-    let kept = result.step.and_then(|s| s.state).expect("the kept state");
+    let step = result.step.expect("a step's answer");
+    let kept = step.state.expect("the kept state");
     assert_eq!(kept.positions.len(), 3 * 16);
+    // A step on the scene's grid from the held 4 × 4 state is refused, not simulated.
+    let mut fine = step_evaluation(&scene_id);
+    let sent = fine.candidates[0].step.as_mut().expect("a step");
+    (sent.frame, sent.state_id, sent.state) = (2, step.state_id, None);
+    assert_rejected(
+        client.evaluate(fine).await,
+        Code::InvalidArgument,
+        &["candidates[0].step.state_id", "16 particles"],
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
