@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use clothfit_cloth::dynamics::ClothState;
-use clothfit_coordinator::fit::{fit_frames, run_step, simulated_scene, Trial, TrialOutcome};
+use clothfit_coordinator::fit::{fit_frames, run_step, Trial, TrialOutcome};
 use clothfit_coordinator::service::{decode_scene, wire, JOB_HEADER, WORKER_HEADER};
 use clothfit_proto::security::{ClientSecurity, ServerSecurity};
 use clothfit_proto::worker_server::{Worker, WorkerServer};
@@ -164,12 +164,12 @@ impl Worker for WorkerService {
                         };
                         // A held state may be another grid's (a step of a coarse fit names
                         // a state of the scene's grid, say).
-                        let particles = simulated_scene(&scene.data.scene, step.coarse).grid.len();
-                        if start.positions.len() != particles {
+                        if start.positions.len() != step.particles {
                             return Err(Status::invalid_argument(format!(
-                                "candidates[{k}].step.state_id: state {:?} has {} particles, the step's cloth {particles}",
+                                "candidates[{k}].step.state_id: state {:?} has {} particles, the step's cloth {}",
                                 step.state_id,
-                                start.positions.len()
+                                start.positions.len(),
+                                step.particles
                             )));
                         }
                         Work::Step(step, start)

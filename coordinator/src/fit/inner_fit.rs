@@ -61,8 +61,8 @@ pub fn fit_frames(
 }
 
 /// [`fit_frames`] with each frame's trials run by `steps` (made for the trial's pose and
-/// fabric, and `scene` as the trial simulates it), which may run them anywhere and several at once; the search folds them in a fixed
-/// order, so the fit is the same wherever they run.
+/// fabric, and `scene` as the trial simulates it), which may run them anywhere and several
+/// at once; the search folds them in a fixed order, so the fit is the same wherever they run.
 pub async fn fit_frames_with(
     steps: &impl FrameStepper,
     scene: &Scene,

@@ -327,6 +327,8 @@ pub struct StepInput {
     pub pose: Pose,
     /// The fit's `Trial::coarse`: the step simulates the scene coarsened to it.
     pub coarse: Option<u32>,
+    /// Particles of the cloth the step simulates, which its start state must have.
+    pub particles: usize,
     pub frame: u32,
     pub state_id: String,
     /// The start state when it came inline (its id checked).
@@ -344,6 +346,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
     let pose = Pose::try_from(required(&c.pose, "pose")?).map_err(|e| e.within("pose"))?;
     let step = required(&c.step, "step")?;
     let coarse = coarse(c)?;
+    let particles = simulated_scene(scene, coarse).grid.len();
     let within = |e: ConversionError| e.within("step");
     let last = if step.lookahead.is_empty() {
         scene.frames
@@ -397,7 +400,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
     let state = match &step.state {
         Some(wire) => {
             let state = wire
-                .to_core(simulated_scene(scene, coarse).grid.len())
+                .to_core(particles)
                 .map_err(|e| within(e.within("state")))?;
             if content_id(wire) != step.state_id {
                 return Err(within(ConversionError::new(
@@ -413,6 +416,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
         fabric,
         pose,
         coarse,
+        particles,
         frame: step.frame,
         state_id: step.state_id.clone(),
         state,
