@@ -9,6 +9,7 @@ mod self_collision;
 mod simulator;
 mod springs;
 mod state;
+mod stiffness;
 mod surface_hit;
 mod system;
 

@@ -15,7 +15,7 @@ pub struct SpringSet {
     /// Particle pairs of the stretch and shear springs: first along u, row by row (`nv` rows of
     /// `nu − 1`), then along v, column by column (`nu` columns of `nv − 1`), then per cell, row
     /// by row, its diagonals `(i, j)–(i+1, j+1)` and `(i+1, j)–(i, j+1)`.
-    /// `ImplicitSystem::apply_stiffness` relies on this order.
+    /// `StiffnessColumns::fill` relies on this order.
     pub(crate) pairs: Vec<[u32; 2]>,
     /// Rest lengths, m.
     pub(crate) rest: Vec<Real>,
@@ -25,7 +25,7 @@ pub struct SpringSet {
     pub(crate) structural: usize,
     /// Bending stencils `(a, b, c)` along grid lines, b in the middle: first along u, row by
     /// row (`nv` rows of `nu − 2`), then along v, column by column (`nu` columns of `nv − 2`).
-    /// `ImplicitSystem::apply_stiffness` relies on this order.
+    /// `StiffnessColumns::fill` relies on this order.
     pub(crate) bends: Vec<[u32; 3]>,
     /// The grid's particles along u and v.
     pub(crate) nu: usize,

@@ -2,6 +2,7 @@ use crate::math::{Mat3, Real, Vec3};
 
 use super::multigrid::Multigrid;
 use super::springs::SpringSet;
+use super::stiffness::{StiffnessColumns, STIFFNESS_SCRATCH};
 
 /// The multigrid smoother solves with each particle's 3×3 diagonal block of A plus this times
 /// the absolute row sums of its off-diagonal blocks (an l1 block-Jacobi sweep). One half is the
@@ -49,6 +50,8 @@ pub(crate) struct ImplicitSystem {
     pub blocks: Vec<[Real; 6]>,
     /// `h²` times the bending stencil constants.
     pub bend: Vec<Real>,
+    /// The spring blocks and bending constants laid out for `apply_stiffness`.
+    stiffness: StiffnessColumns,
     /// Per attractor, its linearised term of A (`attractor.rs`); empty when there are none.
     pub attraction: Vec<AttractionTerm>,
     /// The attraction terms folded by `build_preconditioner`: per particle a diagonal block
@@ -215,68 +218,9 @@ impl ImplicitSystem {
 
     /// `out += h² K p`, where K = −∂f/∂x is the (positive semi-definite) stiffness.
     pub fn apply_stiffness(&self, springs: &SpringSet, p: &[Vec3], out: &mut [Vec3]) {
-        // Springs and stencils come in grid order (see `SpringSet`), so whole rows are sliced
-        // instead of indexing particle by particle.
-        let (nu, nv) = (springs.nu, springs.nv);
-        let (along_u, rest) = self.blocks.split_at(nv * (nu - 1));
-        let (along_v, diagonals) = rest.split_at(nu * (nv - 1));
-        for ((row, out_row), m) in p
-            .chunks_exact(nu)
-            .zip(out.chunks_exact_mut(nu))
-            .zip(along_u.chunks_exact(nu - 1))
-        {
-            for i in 0..nu - 1 {
-                let y = block_mul(&m[i], row[i] - row[i + 1]);
-                out_row[i] += y;
-                out_row[i + 1] -= y;
-            }
-        }
-        for j in 0..nv - 1 {
-            let (row, next) = (&p[j * nu..(j + 1) * nu], &p[(j + 1) * nu..(j + 2) * nu]);
-            let (out_row, out_next) = out[j * nu..(j + 2) * nu].split_at_mut(nu);
-            let m = &diagonals[2 * j * (nu - 1)..2 * (j + 1) * (nu - 1)];
-            for i in 0..nu {
-                let y = block_mul(&along_v[i * (nv - 1) + j], row[i] - next[i]);
-                out_row[i] += y;
-                out_next[i] -= y;
-            }
-            for i in 0..nu - 1 {
-                let y = block_mul(&m[2 * i], row[i] - next[i + 1]);
-                out_row[i] += y;
-                out_next[i + 1] -= y;
-                let y = block_mul(&m[2 * i + 1], row[i + 1] - next[i]);
-                out_row[i + 1] += y;
-                out_next[i] -= y;
-            }
-        }
-        let (bend_u, bend_v) = self.bend.split_at(nv * nu.saturating_sub(2));
-        for ((row, out_row), k) in p
-            .chunks_exact(nu)
-            .zip(out.chunks_exact_mut(nu))
-            .zip(bend_u.chunks_exact(nu.saturating_sub(2).max(1)))
-        {
-            for i in 1..nu - 1 {
-                let lap = (row[i - 1] + row[i + 1] - row[i] * 2.0) * k[i - 1];
-                out_row[i - 1] += lap;
-                out_row[i] -= lap * 2.0;
-                out_row[i + 1] += lap;
-            }
-        }
-        for j in 1..nv - 1 {
-            let (before, after) = out.split_at_mut(j * nu);
-            let out_prev = &mut before[(j - 1) * nu..];
-            let (out_mid, out_next) = after.split_at_mut(nu);
-            let out_next = &mut out_next[..nu];
-            let prev = &p[(j - 1) * nu..j * nu];
-            let mid = &p[j * nu..(j + 1) * nu];
-            let next = &p[(j + 1) * nu..(j + 2) * nu];
-            for i in 0..nu {
-                let lap = (prev[i] + next[i] - mid[i] * 2.0) * bend_v[i * (nv - 2) + j - 1];
-                out_prev[i] += lap;
-                out_mid[i] -= lap * 2.0;
-                out_next[i] += lap;
-            }
-        }
+        STIFFNESS_SCRATCH.with_borrow_mut(|scratch| {
+            self.stiffness.apply(springs.nu, p, out, scratch);
+        });
         for ((o, x), m) in out.iter_mut().zip(p).zip(&self.attraction_diag) {
             *o += block_mul(m, *x);
         }
@@ -364,6 +308,8 @@ impl ImplicitSystem {
             ]
         }));
         self.fold_attraction(springs, n);
+        self.stiffness
+            .fill(springs.nu, springs.nv, &self.blocks, &self.bend);
         // A's diagonal blocks, and the absolute row sums of its off-diagonal blocks.
         let mut diag: Vec<Mat3> = self.diag.iter().map(|&m| Mat3::identity() * m).collect();
         let mut off = vec![Vec3::zeros(); n];
@@ -555,11 +501,11 @@ mod tests {
     use super::*;
     use crate::model::{ClothGrid, Fabric};
 
-    /// The row-sliced `apply_stiffness` agrees with a plain loop over the springs' and
-    /// stencils' particle indices, on grids with sides from 2 up.
+    /// `apply_stiffness` agrees with a plain loop over the springs' and stencils' particle
+    /// indices, on grids with sides from 2 up.
     #[test]
     fn apply_stiffness_matches_the_element_loop() {
-        for (nu, nv) in [(2, 2), (2, 5), (5, 2), (3, 3), (7, 4)] {
+        for (nu, nv) in [(2, 2), (2, 5), (5, 2), (3, 3), (7, 4), (20, 20), (13, 9)] {
             let grid = ClothGrid::new(nu, nv, 1.0, 0.7);
             let springs = SpringSet::new(&grid, &Fabric::default());
             let x: Vec<Vec3> = grid
