@@ -216,12 +216,21 @@ fn cell_or_zero(block: Option<&[Real; 6]>) -> &[Real; 6] {
     block.unwrap_or(&ZERO_BLOCK)
 }
 
-/// `v` by component.
+/// Grows `v` to `len` entries, never shrinking it: the levels of a multigrid share one scratch,
+/// and shrinking for a coarse level would make the next fine one zero its arrays again. Every
+/// loop slices the lengths it uses.
+fn at_least(v: &mut Vec<Real>, len: usize) {
+    if v.len() < len {
+        v.resize(len, 0.0);
+    }
+}
+
+/// `v` by component, in the first `v.len()` entries of `out`.
 #[inline(always)]
 fn split_components(v: &[Vec3], out: &mut [Vec<Real>; 3]) {
     let [x, y, z] = out;
     for c in [&mut *x, &mut *y, &mut *z] {
-        c.resize(v.len(), 0.0);
+        at_least(c, v.len());
     }
     for (p, (x, (y, z))) in v.iter().zip(x.iter_mut().zip(y.iter_mut().zip(z))) {
         (*x, *y, *z) = (p.x, p.y, p.z);
@@ -243,9 +252,9 @@ fn products(
     let [yx, yy, yz] = y;
     let r = offset..offset + count;
     for t in [&mut *yx, &mut *yy, &mut *yz] {
-        t.resize(len, 0.0);
+        at_least(t, len);
         t[..r.start].fill(0.0);
-        t[r.end..].fill(0.0);
+        t[r.end..len].fill(0.0);
     }
     block_products(
         [&mut yx[r.clone()], &mut yy[r.clone()], &mut yz[r]],
@@ -260,9 +269,9 @@ fn products(
 #[inline(always)]
 fn stencils(y: &mut [Vec<Real>; 3], s: usize, kappa: &[Real], x: [&[Real]; 3], n: usize) {
     for (t, x) in y.iter_mut().zip(x) {
-        t.resize(n + 2 * s, 0.0);
+        at_least(t, n + 2 * s);
         t[..2 * s].fill(0.0);
-        t[n.max(2 * s)..].fill(0.0);
+        t[n.max(2 * s)..n + 2 * s].fill(0.0);
         if n > 2 * s {
             laplacians(
                 &mut t[2 * s..n],
@@ -396,16 +405,17 @@ mod tests {
         (c, p, out)
     }
 
-    /// The copy the machine runs and the target's portable one agree to the bit.
+    /// The copy the machine runs and the target's portable one agree to the bit, and so do a
+    /// fresh scratch and one left longer by a larger grid.
     #[test]
     fn the_dispatched_kernel_matches_the_portable_one_bit_for_bit() {
-        for (nu, nv) in [(2, 2), (2, 5), (5, 2), (3, 3), (7, 4), (20, 20), (13, 9)] {
+        let mut shared = StiffnessScratch::default();
+        for (nu, nv) in [(20, 20), (2, 2), (2, 5), (5, 2), (3, 3), (7, 4), (13, 9)] {
             let (c, p, out) = columns(nu, nv);
-            let mut scratch = StiffnessScratch::default();
             let mut dispatched = out.clone();
-            c.apply(nu, &p, &mut dispatched, &mut scratch);
+            c.apply(nu, &p, &mut dispatched, &mut shared);
             let mut portable = out;
-            c.apply_columns(nu, &p, &mut portable, &mut scratch);
+            c.apply_columns(nu, &p, &mut portable, &mut StiffnessScratch::default());
             let bits = |v: &[Vec3]| -> Vec<[u64; 3]> {
                 v.iter()
                     .map(|x| [x.x.to_bits(), x.y.to_bits(), x.z.to_bits()])
