@@ -86,6 +86,8 @@ impl StiffnessColumns {
         let (i, j) = (|k: usize| k % nu, |k: usize| k / nu);
         // The cell whose lower-left corner is k, if k has one.
         let cell = |k: usize| (i(k) + 1 < nu).then(|| j(k) * (nu - 1) + i(k));
+        // Spring k–k+1 exists where k is not a row's last particle; `SpringSet` lists it j
+        // places earlier (one fewer per row).
         self.along_u
             .fill((0..n - 1).map(|k| cell_or_zero(cell(k).map(|_| &along_u[k - j(k)]))));
         // `SpringSet` lists the springs along v column by column.
@@ -189,10 +191,10 @@ impl StiffnessColumns {
                 rows + 1,
             );
             for (((o, v), d), e) in oc.iter_mut().zip(a.iter()).zip(b.iter()).zip(c.iter()) {
-                take_cells(&mut o[nu..], &v[..rows], &d[..rows], &e[1..=rows], -1.0);
+                take_cells(&mut o[nu..], &v[..rows], &d[..rows], &e[1..=rows], false);
             }
             for (((o, v), d), e) in oc.iter_mut().zip(a.iter()).zip(b.iter()).zip(c.iter()) {
-                take_cells(&mut o[..rows], &v[..rows], &e[..rows], &d[1..=rows], 1.0);
+                take_cells(&mut o[..rows], &v[..rows], &e[..rows], &d[1..=rows], true);
             }
         }
         // Bending along u: `a[k + 1]` is the stencil centred on k; particle k takes a[k],
@@ -351,11 +353,11 @@ fn take_springs(o: &mut [Real], left: &[Real], right: &[Real]) {
     }
 }
 
-/// `o[i] = ((o[i] ± v[i]) ± left[i]) ± own[i]`, with `sign` = ±1: the terms of the springs
+/// `o[i] = ((o[i] ± v[i]) ± left[i]) ± own[i]`, adding where `add`: the terms of the springs
 /// along v and across cells.
 #[inline(always)]
-fn take_cells(o: &mut [Real], v: &[Real], left: &[Real], own: &[Real], sign: Real) {
-    if sign > 0.0 {
+fn take_cells(o: &mut [Real], v: &[Real], left: &[Real], own: &[Real], add: bool) {
+    if add {
         for (((o, v), l), w) in o.iter_mut().zip(v).zip(left).zip(own) {
             *o = ((*o + v) + l) + w;
         }
