@@ -195,16 +195,10 @@ impl Multigrid {
     }
 
     /// `z = M r` for the V-cycle `M` on the fine system; `r` must be filtered.
-    pub fn precondition(
-        &mut self,
-        system: &ImplicitSystem,
-        springs: &SpringSet,
-        r: &[Vec3],
-        z: &mut [Vec3],
-    ) {
+    pub fn precondition(&mut self, system: &ImplicitSystem, r: &[Vec3], z: &mut [Vec3]) {
         let Multigrid { levels, fine_t } = self;
         fine_t.resize(r.len(), Vec3::zeros());
-        vcycle(system, springs, r, z, fine_t, levels);
+        vcycle(system, r, z, fine_t, levels);
     }
 }
 
@@ -248,10 +242,9 @@ fn lumped(term: &AttractionTerm, lump: &[u32]) -> AttractionTerm {
     }
 }
 
-/// `z = V r` on the level with `system` and `springs`, recursing into `coarse`.
+/// `z = V r` on the level with `system`, recursing into `coarse`.
 fn vcycle(
     system: &ImplicitSystem,
-    springs: &SpringSet,
     r: &[Vec3],
     z: &mut [Vec3],
     t: &mut [Vec3],
@@ -260,9 +253,8 @@ fn vcycle(
     system.smooth_from_zero(r, z);
     match coarse.split_first_mut() {
         Some((level, rest)) => {
-            system.residual(springs, r, z, t);
+            system.residual(r, z, t);
             let Level {
-                springs: c_springs,
                 prolong,
                 system: c_system,
                 r: cr,
@@ -277,17 +269,17 @@ fn vcycle(
                 }
             }
             c_system.filter(cr);
-            vcycle(c_system, c_springs, cr, cz, ct, rest);
+            vcycle(c_system, cr, cz, ct, rest);
             for ((zi, p), k) in z.iter_mut().zip(prolong.iter()).zip(&system.constraint) {
                 let dz: Vec3 = p.iter().map(|&(c, w)| cz[c as usize] * w).sum();
                 *zi += k.filter(dz);
             }
-            system.residual(springs, r, z, t);
+            system.residual(r, z, t);
             system.smooth(t, z);
         }
         None => {
             for _ in 0..COARSEST_SWEEPS {
-                system.residual(springs, r, z, t);
+                system.residual(r, z, t);
                 system.smooth(t, z);
             }
         }
@@ -378,8 +370,8 @@ mod tests {
         };
         let (a, b) = (vector(0.0), vector(0.4));
         let (mut ma, mut mb) = (vec![Vec3::zeros(); a.len()], vec![Vec3::zeros(); a.len()]);
-        mg.precondition(&system, &springs, &a, &mut ma);
-        mg.precondition(&system, &springs, &b, &mut mb);
+        mg.precondition(&system, &a, &mut ma);
+        mg.precondition(&system, &b, &mut mb);
         let dot = |u: &[Vec3], v: &[Vec3]| -> Real { u.iter().zip(v).map(|(p, q)| p.dot(q)).sum() };
         let (bma, amb) = (dot(&b, &ma), dot(&a, &mb));
         assert!(

@@ -584,7 +584,7 @@ impl Simulator {
         a_dv.clear();
         a_dv.resize(force.len(), Vec3::zeros());
         // apply_stiffness adds h² K v₀.
-        system.apply_stiffness(&self.springs, &self.state.velocities, a_dv);
+        system.apply_stiffness(&self.state.velocities, a_dv);
         self.rhs_from_force(h);
     }
 
@@ -661,7 +661,6 @@ impl Simulator {
             Unknown::Correction => &mut *delta,
         };
         let stats = system.solve(
-            &self.springs,
             multigrid,
             rhs,
             x,
@@ -672,7 +671,7 @@ impl Simulator {
         self.counters.solves += 1;
         self.counters.cg_iterations += stats.iterations as u64;
         self.counters.unconverged += u64::from(!stats.converged);
-        system.apply(&self.springs, &*x, a_dv);
+        system.apply(&*x, a_dv);
         for (a, b) in a_dv.iter_mut().zip(rhs.iter()) {
             *a -= b;
         }

@@ -45,6 +45,8 @@ impl Blocks {
 /// [`apply`]: StiffnessColumns::apply
 #[derive(Clone, Debug, Default)]
 pub(crate) struct StiffnessColumns {
+    /// Particles along u.
+    nu: usize,
     /// Springs along u, `k`–`k + 1`: `n − 1`.
     along_u: Blocks,
     /// Springs along v, `k`–`k + nu`: `n − nu`.
@@ -80,6 +82,7 @@ const ZERO_BLOCK: [Real; 6] = [0.0; 6];
 impl StiffnessColumns {
     /// Lays out `blocks` and `bend` (in `SpringSet` order) for a grid of `nu × nv`.
     pub fn fill(&mut self, nu: usize, nv: usize, blocks: &[[Real; 6]], bend: &[Real]) {
+        self.nu = nu;
         let n = nu * nv;
         let (along_u, rest) = blocks.split_at(nv * (nu - 1));
         let (along_v, cells) = rest.split_at(nu * (nv - 1));
@@ -117,33 +120,27 @@ impl StiffnessColumns {
         }));
     }
 
-    /// `out += h² K p` on a grid of `nu` particles along u.
-    pub fn apply(&self, nu: usize, p: &[Vec3], out: &mut [Vec3], scratch: &mut StiffnessScratch) {
+    /// `out += h² K p`.
+    pub fn apply(&self, p: &[Vec3], out: &mut [Vec3], scratch: &mut StiffnessScratch) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
-            unsafe { self.apply_avx2(nu, p, out, scratch) };
+            unsafe { self.apply_avx2(p, out, scratch) };
             return;
         }
-        self.apply_columns(nu, p, out, scratch);
+        self.apply_columns(p, out, scratch);
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn apply_avx2(&self, nu: usize, p: &[Vec3], out: &mut [Vec3], scratch: &mut StiffnessScratch) {
-        self.apply_columns(nu, p, out, scratch);
+    fn apply_avx2(&self, p: &[Vec3], out: &mut [Vec3], scratch: &mut StiffnessScratch) {
+        self.apply_columns(p, out, scratch);
     }
 
     /// [`StiffnessColumns::apply`] as the target compiles it, whatever the machine has.
     #[inline(always)]
-    fn apply_columns(
-        &self,
-        nu: usize,
-        p: &[Vec3],
-        out: &mut [Vec3],
-        scratch: &mut StiffnessScratch,
-    ) {
-        let n = self.bend_u.len();
+    fn apply_columns(&self, p: &[Vec3], out: &mut [Vec3], scratch: &mut StiffnessScratch) {
+        let (n, nu) = (self.bend_u.len(), self.nu);
         let StiffnessScratch {
             p: pc,
             out: oc,
@@ -417,9 +414,9 @@ mod tests {
         for (nu, nv) in [(20, 20), (2, 2), (2, 5), (5, 2), (3, 3), (7, 4), (13, 9)] {
             let (c, p, out) = columns(nu, nv);
             let mut dispatched = out.clone();
-            c.apply(nu, &p, &mut dispatched, &mut shared);
+            c.apply(&p, &mut dispatched, &mut shared);
             let mut portable = out;
-            c.apply_columns(nu, &p, &mut portable, &mut StiffnessScratch::default());
+            c.apply_columns(&p, &mut portable, &mut StiffnessScratch::default());
             let bits = |v: &[Vec3]| -> Vec<[u64; 3]> {
                 v.iter()
                     .map(|x| [x.x.to_bits(), x.y.to_bits(), x.z.to_bits()])

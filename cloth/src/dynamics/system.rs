@@ -159,8 +159,8 @@ impl ImplicitSystem {
     }
 
     /// `t = r − A z`, filtered.
-    pub fn residual(&self, springs: &SpringSet, r: &[Vec3], z: &[Vec3], t: &mut [Vec3]) {
-        self.apply(springs, z, t);
+    pub fn residual(&self, r: &[Vec3], z: &[Vec3], t: &mut [Vec3]) {
+        self.apply(z, t);
         for ((ti, ri), k) in t.iter_mut().zip(r).zip(&self.constraint) {
             *ti = k.filter(ri - *ti);
         }
@@ -202,7 +202,7 @@ impl ImplicitSystem {
     }
 
     /// `out = A p`.
-    pub fn apply(&self, springs: &SpringSet, p: &[Vec3], out: &mut [Vec3]) {
+    pub fn apply(&self, p: &[Vec3], out: &mut [Vec3]) {
         for ((o, x), &d) in out.iter_mut().zip(p).zip(&self.diag) {
             *o = x * d;
         }
@@ -213,13 +213,13 @@ impl ImplicitSystem {
             o.x += c * x.x;
             o.z += c * x.z;
         }
-        self.apply_stiffness(springs, p, out);
+        self.apply_stiffness(p, out);
     }
 
     /// `out += h² K p`, where K = −∂f/∂x is the (positive semi-definite) stiffness.
-    pub fn apply_stiffness(&self, springs: &SpringSet, p: &[Vec3], out: &mut [Vec3]) {
+    pub fn apply_stiffness(&self, p: &[Vec3], out: &mut [Vec3]) {
         STIFFNESS_SCRATCH.with_borrow_mut(|scratch| {
-            self.stiffness.apply(springs.nu, p, out, scratch);
+            self.stiffness.apply(p, out, scratch);
         });
         for ((o, x), m) in out.iter_mut().zip(p).zip(&self.attraction_diag) {
             *o += block_mul(m, *x);
@@ -405,7 +405,7 @@ impl ImplicitSystem {
 
     /// `z = M r` for a filtered `r`: the multigrid V-cycle where the grid has coarse levels,
     /// Jacobi otherwise.
-    fn precondition(&self, springs: &SpringSet, mg: &mut Multigrid, r: &[Vec3], z: &mut [Vec3]) {
+    fn precondition(&self, mg: &mut Multigrid, r: &[Vec3], z: &mut [Vec3]) {
         if mg.is_empty() {
             for ((zi, ri), (inv, k)) in z
                 .iter_mut()
@@ -415,7 +415,7 @@ impl ImplicitSystem {
                 *zi = k.filter(ri.component_mul(inv));
             }
         } else {
-            mg.precondition(self, springs, r, z);
+            mg.precondition(self, r, z);
         }
     }
 
@@ -423,10 +423,8 @@ impl ImplicitSystem {
     /// the values it comes in with (Baraff & Witkin's filtered PCG), preconditioned by `mg`
     /// (whose coarse levels must be linearised and constrained like this system). Stops when the
     /// residual in the Jacobi norm falls below `tol` relative to the right-hand side's.
-    #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &self,
-        springs: &SpringSet,
         mg: &mut Multigrid,
         b: &[Vec3],
         dv: &mut [Vec3],
@@ -446,7 +444,7 @@ impl ImplicitSystem {
         r.copy_from_slice(b);
         self.filter(r);
         let threshold = tol * tol * self.jacobi_norm2(r);
-        self.residual(springs, b, dv, r);
+        self.residual(b, dv, r);
         let mut stats = SolveStats {
             iterations: 0,
             converged: self.jacobi_norm2(r) <= threshold,
@@ -454,10 +452,10 @@ impl ImplicitSystem {
         if stats.converged {
             return stats;
         }
-        self.precondition(springs, mg, r, c);
+        self.precondition(mg, r, c);
         let mut delta = dot(r, c);
         while !stats.converged && stats.iterations < max_iterations {
-            self.apply(springs, c, q);
+            self.apply(c, q);
             let mut cq = 0.0;
             for ((qi, ci), k) in q.iter_mut().zip(c.iter()).zip(&self.constraint) {
                 *qi = k.filter(*qi);
@@ -484,7 +482,7 @@ impl ImplicitSystem {
             if stats.converged {
                 break;
             }
-            self.precondition(springs, mg, r, s);
+            self.precondition(mg, r, s);
             let delta_old = delta;
             delta = dot(r, s);
             let beta = delta / delta_old;
@@ -537,7 +535,7 @@ mod tests {
                 expected[b as usize] -= lap * 2.0;
             }
             let mut got = vec![Vec3::zeros(); grid.len()];
-            system.apply_stiffness(&springs, &v, &mut got);
+            system.apply_stiffness(&v, &mut got);
             for (g, e) in got.iter().zip(&expected) {
                 assert!(
                     (g - e).norm() <= 1e-12 * (1.0 + e.norm()),
@@ -570,7 +568,7 @@ mod tests {
         let v: Vec<Vec3> = (0..16)
             .map(|i| Vec3::new((i as Real).sin(), 1.0, (0.3 * i as Real).cos()))
             .collect();
-        system.apply(&springs, &v, &mut without);
+        system.apply(&v, &mut without);
         let term = AttractionTerm {
             corners,
             weights: [0.2, 0.3, 0.5],
@@ -579,7 +577,7 @@ mod tests {
         system.attraction.push(term);
         system.build_preconditioner(&springs);
         let mut with = vec![Vec3::zeros(); 16];
-        system.apply(&springs, &v, &mut with);
+        system.apply(&v, &mut with);
         let b = &term.block;
         let block = Mat3::new(b[0], b[1], b[2], b[1], b[3], b[4], b[2], b[4], b[5]);
         for p in 0..16 {
