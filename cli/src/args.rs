@@ -127,6 +127,10 @@ pub struct SubmitArgs {
     /// scene's (the fits that give the result use the scene's grid); default: the scene's.
     #[arg(long, value_parser = parse_search_resolution)]
     pub search_resolution: Option<u32>,
+    /// Trials per wave of each frame's search (default 2); 0 runs one per direction, six per
+    /// driven point, at once.
+    #[arg(long)]
+    pub frame_wave: Option<u32>,
 }
 
 #[derive(Debug, Args)]
@@ -409,6 +413,10 @@ pub struct FitArgs {
     /// scene's (the fits that give the result use the scene's grid); default: the scene's.
     #[arg(long, value_parser = parse_search_resolution)]
     pub search_resolution: Option<u32>,
+    /// Trials per wave of each frame's search (default 2); 0 runs one per direction, six per
+    /// driven point, at once.
+    #[arg(long)]
+    pub frame_wave: Option<u32>,
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.

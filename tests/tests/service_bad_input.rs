@@ -848,6 +848,14 @@ async fn evaluate_without_inner_settings_names_inner() {
     worker_rejects(missing, Code::InvalidArgument, &["inner: is missing"]).await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wave_of_no_trials_names_inner_wave() {
+    let empty = |r: &mut pb::EvaluateRequest| {
+        r.inner.as_mut().expect("inner settings").wave = Some(0);
+    };
+    worker_rejects(empty, Code::InvalidArgument, &["inner.wave", ">= 1"]).await;
+}
+
 /// Sends a worker the valid frame step edited by `edit` and checks the rejection.
 async fn worker_rejects_step(edit: impl FnOnce(&mut pb::FrameStep), code: Code, needles: &[&str]) {
     let (_worker, mut client, scene_id) = loaded_worker().await;

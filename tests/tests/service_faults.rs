@@ -39,6 +39,7 @@ fn options() -> pb::JobOptions {
         guide: None,
         lookaheads: Vec::new(),
         search_resolution: None,
+        frame_wave: None,
     }
 }
 

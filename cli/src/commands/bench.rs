@@ -136,6 +136,17 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             pull: None,
         },
         Variant {
+            name: "complete waves",
+            config: FitConfig {
+                inner: InnerConfig {
+                    wave: None,
+                    ..base.inner.clone()
+                },
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
             name: "no guide",
             config: FitConfig {
                 guide: false,

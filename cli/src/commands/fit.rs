@@ -37,6 +37,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             guide: Some(!args.no_guide),
             lookaheads: args.lookaheads.clone(),
             search_resolution: args.search_resolution,
+            frame_wave: args.frame_wave,
         },
     )?;
     let result = runtime()?.block_on(async {

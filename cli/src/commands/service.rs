@@ -97,6 +97,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             guide: None,
             lookaheads: args.lookaheads.clone(),
             search_resolution: args.search_resolution,
+            frame_wave: args.frame_wave,
         },
     )?;
     runtime()?.block_on(async {

@@ -134,6 +134,11 @@ pub struct InnerConfig {
     pub tolerance: f64,
     /// Most simulations per frame. Default 300.
     pub max_evaluations: u64,
+    /// Trials per wave of a frame's search; `None`: one per direction (six per driven point).
+    /// Default 2: a success ends its wave, so the shorter the wave, the fewer trials its new
+    /// best point makes redundant (on the lift-corner clip, a fifth fewer simulations than
+    /// six). A fixed number, not the worker count, so that the fit does not depend on it.
+    pub wave: Option<usize>,
     /// Predict each frame's driven positions from the last two frames' motion (constant
     /// velocity) instead of from where they are. Default on.
     pub warm_start: bool,
@@ -155,6 +160,7 @@ impl Default for InnerConfig {
             guided_step: 0.005,
             tolerance: 0.002,
             max_evaluations: 300,
+            wave: Some(2),
             warm_start: true,
             smoothness: 0.0,
             lookahead: 0.5,

@@ -317,6 +317,7 @@ async fn fit_one_frame(
         step_tolerance: config.tolerance / range,
         max_evaluations: Some(config.max_evaluations),
         deterministic: true,
+        max_concurrent: config.wave,
         ..AppsConfig::default()
     };
     // The search's best value bounds the look-aheads, so that which are skipped does not
@@ -693,6 +694,32 @@ mod tests {
             assert!(off < 0.003, "frame {frame} is {off} m off");
         }
         assert_fewer_simulations(&adaptive, &full, "the adaptive step");
+    }
+
+    #[test]
+    fn short_waves_follow_a_swing_with_fewer_simulations() {
+        let complete = InnerConfig {
+            wave: None,
+            ..InnerConfig::default()
+        };
+        let (_, short) = fit_with(&Follow(swing), &InnerConfig::default());
+        let (_, complete) = fit_with(&Follow(swing), &complete);
+        // The look-ahead trades a little of each frame's fit for the next one's, so both trail
+        // the swing by up to 2–3 cm, and by the same on average.
+        let mean_off = |fit: &InnerFit| {
+            let offs: Vec<f64> = (0..)
+                .zip(&fit.driven)
+                .map(|(frame, driven)| (driven[0] - swing(frame)).norm())
+                .collect();
+            assert!(offs.iter().all(|&off| off < 0.03), "{offs:?}");
+            offs.iter().sum::<f64>() / offs.len() as f64
+        };
+        let (short_off, complete_off) = (mean_off(&short), mean_off(&complete));
+        assert!(
+            (short_off - complete_off).abs() < 0.001,
+            "mean offsets {short_off} and {complete_off} m"
+        );
+        assert_fewer_simulations(&short, &complete, "waves of two trials");
     }
 
     #[test]

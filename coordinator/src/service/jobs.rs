@@ -522,6 +522,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(side) = o.search_resolution {
         config.search_resolution = (side > 0).then_some(side);
     }
+    if let Some(wave) = o.frame_wave {
+        config.inner.wave = (wave > 0).then_some(wave as usize);
+    }
     config
 }
 

@@ -21,6 +21,7 @@ pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
         smoothness: c.smoothness,
         lookahead: c.lookahead,
         guided_step: Some(c.guided_step),
+        wave: c.wave.map(|w| u32::try_from(w).unwrap_or(u32::MAX)),
     }
 }
 
@@ -47,6 +48,10 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
         },
         tolerance: positive(s.tolerance, "tolerance")?,
         max_evaluations: s.max_evaluations,
+        wave: match s.wave {
+            Some(0) => return Err(ConversionError::new("wave", "must be >= 1")),
+            w => w.map(|w| w as usize),
+        },
         warm_start: s.warm_start,
         smoothness: non_negative(s.smoothness, "smoothness")?,
         lookahead: non_negative(s.lookahead, "lookahead")?,
