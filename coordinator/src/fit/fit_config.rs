@@ -135,9 +135,10 @@ pub struct InnerConfig {
     /// Most simulations per frame. Default 300.
     pub max_evaluations: u64,
     /// Trials per wave of a frame's search; `None`: one per direction (six per driven point).
-    /// Default 2: a success ends its wave, so the shorter the wave, the fewer trials its new
-    /// best point makes redundant (on the lift-corner clip, a fifth fewer simulations than
-    /// six). A fixed number, not the worker count, so that the fit does not depend on it.
+    /// Default 2: a success moves the best point, which makes the rest of its wave redundant,
+    /// so the shorter the wave, the fewer trials are wasted (14–19 % fewer simulations than
+    /// six in the true fabric's fits of the lift-corner clip). A fixed number, not the worker
+    /// count, so that the fit does not depend on how many workers there are.
     pub wave: Option<usize>,
     /// Predict each frame's driven positions from the last two frames' motion (constant
     /// velocity) instead of from where they are. Default on.
