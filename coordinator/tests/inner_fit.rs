@@ -69,8 +69,8 @@ fn the_inner_fit_tracks_the_corner_with_the_true_fabric() {
     // While the corner rises (the first 20 frames, 0.8 s) silhouettes pin it to about a
     // centimetre. Later the simulated cloth drifts from the true one and the per-frame search
     // follows the drift (errors of several centimetres); this guards the part that works and
-    // the overall level (measured: worst 16 mm over frames 0-19; mean over 40 frames 17 mm when
-    // first measured, 42 mm with today's search, whose swing drifts further).
+    // the overall level (measured when first written: worst 16 mm over frames 0-19, mean 17 mm
+    // over 40 frames; with today's search, whose swing drifts further: 25 mm and 42 mm).
     let worst = errors[..20].iter().copied().fold(0.0, f64::max);
     assert!(
         worst < 0.04,
