@@ -131,6 +131,10 @@ pub struct SubmitArgs {
     /// driven point, at once.
     #[arg(long)]
     pub frame_wave: Option<u32>,
+    /// Step tolerance of each frame's search, mm (default 2): larger runs fewer trials per
+    /// frame and fits the driven points more coarsely.
+    #[arg(long, value_parser = parse_tolerance_mm)]
+    pub frame_tolerance_mm: Option<f64>,
 }
 
 #[derive(Debug, Args)]
@@ -298,9 +302,15 @@ pub struct BenchFitArgs {
     /// Substeps per frame the sweep fits with.
     #[arg(long, value_delimiter = ',', default_values_t = [2, 4])]
     pub substeps: Vec<u32>,
+    /// Step tolerances of the frame searches the sweep fits with, mm.
+    #[arg(long, value_delimiter = ',', default_values_t = [2.0], value_parser = parse_tolerance_mm)]
+    pub frame_tolerances_mm: Vec<f64>,
     /// With --sweep: also plot wall time against validation IoU here (PNG).
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// With --sweep: also plot wall time against the mean vertex distance here (PNG).
+    #[arg(long)]
+    pub plot_vertex: Option<PathBuf>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -417,6 +427,10 @@ pub struct FitArgs {
     /// driven point, at once.
     #[arg(long)]
     pub frame_wave: Option<u32>,
+    /// Step tolerance of each frame's search, mm (default 2): larger runs fewer trials per
+    /// frame and fits the driven points more coarsely.
+    #[arg(long, value_parser = parse_tolerance_mm)]
+    pub frame_tolerance_mm: Option<f64>,
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.
@@ -425,6 +439,16 @@ fn parse_search_resolution(text: &str) -> Result<u32, String> {
         Ok(1) => Err("must be 0 (the scene's grid) or >= 2, got 1".into()),
         Ok(n) => Ok(n),
         Err(e) => Err(format!("{text:?}: {e}")),
+    }
+}
+
+/// Parses a step tolerance in millimetres: finite and above 0.
+fn parse_tolerance_mm(text: &str) -> Result<f64, String> {
+    let t: f64 = text.parse().map_err(|e| format!("{text:?}: {e}"))?;
+    if t.is_finite() && t > 0.0 {
+        Ok(t)
+    } else {
+        Err(format!("{text}: must be finite and > 0"))
     }
 }
 
@@ -573,9 +597,20 @@ mod tests {
             panic!("not bench fit")
         };
         assert_eq!(
-            (b.sweep, b.resolutions, b.substeps),
-            (true, vec![6, 10], vec![1])
+            (b.sweep, b.resolutions, b.substeps, b.frame_tolerances_mm),
+            (true, vec![6, 10], vec![1], vec![2.0])
         );
+        let tolerances = ["bench", "fit", "--sweep", "--frame-tolerances-mm", "1,4.5"];
+        let Command::Bench(BenchCommand::Fit(b)) = parse(&tolerances).unwrap().command else {
+            panic!("not bench fit")
+        };
+        assert_eq!(b.frame_tolerances_mm, vec![1.0, 4.5]);
+        for bad in ["0", "-1", "nan", "inf"] {
+            let sweep = ["bench", "fit", "--sweep", "--frame-tolerances-mm", bad];
+            assert!(parse(&sweep).is_err(), "{bad}");
+            let fit = ["fit", "s", "--out", "o", "--frame-tolerance-mm", bad];
+            assert!(parse(&fit).is_err(), "{bad}");
+        }
     }
 
     #[test]

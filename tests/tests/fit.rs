@@ -65,13 +65,9 @@ fn fit_writes_a_complete_result_directory() {
     }
 }
 
-#[test]
-fn a_scene_with_no_free_parameters_is_fitted_at_its_fabric() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = tmp.path().join("scene");
-    let dir = scene.to_str().unwrap();
-    synth_masks_only(&scene, 6, 6, &[]).success();
-    // Fix the fabric: drop every [fit.bounds.*] table.
+/// A 6×6 scene with its fabric fixed: every `[fit.bounds.*]` table dropped.
+fn fixed_fabric_scene(scene: &std::path::Path) {
+    synth_masks_only(scene, 6, 6, &[]).success();
     let toml = std::fs::read_to_string(scene.join("scene.toml")).unwrap();
     let mut fixed = String::new();
     let mut skipping = false;
@@ -89,7 +85,15 @@ fn a_scene_with_no_free_parameters_is_fitted_at_its_fabric() {
         "the synthetic scene has free parameters to drop"
     );
     std::fs::write(scene.join("scene.toml"), fixed).unwrap();
+}
+
+#[test]
+fn a_scene_with_no_free_parameters_is_fitted_at_its_fabric() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    fixed_fabric_scene(&scene);
     let out = tmp.path().join("fit");
+    let dir = scene.to_str().unwrap();
     clothfit(&["fit", dir, "--out", out.to_str().unwrap(), "--threads", "2"]).success();
     let result = read_result(&out);
     assert_eq!(result["frames"].as_array().unwrap().len(), 6);
@@ -102,4 +106,39 @@ fn a_scene_with_no_free_parameters_is_fitted_at_its_fabric() {
             path.display()
         );
     }
+}
+
+/// `--frame-tolerance-mm` reaches the frame searches: a coarser tolerance stops each one
+/// sooner.
+#[test]
+fn a_coarser_frame_tolerance_runs_fewer_simulations() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    fixed_fabric_scene(&scene);
+    let dir = scene.to_str().unwrap();
+    let simulations = |tolerance_mm: &str| {
+        let out = tmp.path().join(format!("fit-{tolerance_mm}"));
+        let out_dir = out.to_str().unwrap();
+        let args = [
+            "fit",
+            dir,
+            "--out",
+            out_dir,
+            "--threads",
+            "2",
+            "--lookaheads",
+            "0.5",
+        ];
+        let run = clothfit(&[&args[..], &["--frame-tolerance-mm", tolerance_mm]].concat());
+        let stdout = run.success().stdout();
+        // "… (0 stopped early), N one-frame simulations, …"
+        let count = stdout
+            .split(" one-frame simulations")
+            .next()
+            .and_then(|head| head.rsplit(' ').next())
+            .and_then(|n| n.parse::<u64>().ok());
+        count.unwrap_or_else(|| panic!("no simulation count in {stdout}"))
+    };
+    let (fine, coarse) = (simulations("2"), simulations("8"));
+    assert!(coarse < fine, "8 mm: {coarse} simulations, 2 mm: {fine}");
 }

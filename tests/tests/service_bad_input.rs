@@ -760,6 +760,16 @@ async fn a_search_resolution_of_one_names_options_search_resolution() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_frame_tolerance_of_zero_or_nan_names_options_frame_tolerance() {
+    for bad in [0.0, -0.001, f64::NAN, f64::INFINITY] {
+        let set = move |r: &mut pb::SubmitJobRequest| {
+            r.options.as_mut().expect("options").frame_tolerance = Some(bad);
+        };
+        rejects_submission(set, &["options.frame_tolerance", "> 0"]).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn evaluate_with_a_one_particle_grid_names_the_candidates_coarse() {
     let one = |r: &mut pb::EvaluateRequest| r.candidates[0].coarse = Some(1);
     worker_rejects(one, Code::InvalidArgument, &["candidates[0].coarse"]).await;

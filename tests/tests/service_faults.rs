@@ -40,6 +40,7 @@ fn options() -> pb::JobOptions {
         lookaheads: Vec::new(),
         search_resolution: None,
         frame_wave: None,
+        frame_tolerance: None,
     }
 }
 

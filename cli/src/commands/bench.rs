@@ -320,11 +320,11 @@ pub(crate) fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> 
 }
 
 /// `--sweep`: the scene made once at the requested resolution with the preset's substeps, then
-/// fitted with every combination of simulation grid and substeps, so a user can pick an
-/// operating point.
+/// fitted with every combination of simulation grid, substeps and frame-search tolerance, so a
+/// user can pick an operating point.
 fn run_sweep(args: &BenchFitArgs) -> Result<()> {
     let setup = Setup::new(args)?;
-    let (truth, config, grid) = (setup.truth(), &setup.config, &setup.synth.scene.grid);
+    let (truth, grid) = (setup.truth(), &setup.synth.scene.grid);
     println!(
         "lift-corner made at {n}×{n} with {} substeps, {} frames; fitted with {} threads, ≤ {} fabric candidates",
         match setup.synth.scene.sim.substeps {
@@ -337,60 +337,83 @@ fn run_sweep(args: &BenchFitArgs) -> Result<()> {
         n = args.resolution
     );
     println!(
-        "{:>6} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "grid", "substeps", "wall s", "stretch%", "bend%", "vert mm", "IoU avg", "IoU min"
+        "{:>6} {:>9} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "grid",
+        "substeps",
+        "tol mm",
+        "wall s",
+        "stretch%",
+        "bend%",
+        "vert mm",
+        "IoU avg",
+        "IoU min"
     );
-    let mut csv = vec!["resolution,substeps,wall_s,outer_evaluations,inner_evaluations,stretch_error_pct,bend_error_pct,driven_mm,vertex_mm,validation_iou_mean,validation_iou_min".to_string()];
-    let mut series: Vec<Series> = Vec::new();
+    let mut csv = vec!["resolution,substeps,wall_s,outer_evaluations,inner_evaluations,stretch_error_pct,bend_error_pct,driven_mm,vertex_mm,validation_iou_mean,validation_iou_min,frame_tolerance_mm".to_string()];
+    let (mut iou, mut vertex) = (Vec::new(), Vec::new());
     for &substeps in &args.substeps {
-        let mut points = Vec::new();
-        for &n in &args.resolutions {
-            // Setup already applied --estimate-pose to the scene.
-            let mut data = setup.data.clone();
-            data.scene.grid = ClothGrid::new(n.max(2), n.max(2), grid.width, grid.height);
-            data.scene.sim.substeps = Substeps::Fixed(substeps.max(1));
-            let outcome = fit_local(&data, config, |_| {}, Arc::new(AtomicBool::new(false)))
-                .with_context(|| format!("fit at {n}×{n}, {substeps} substeps"))?;
-            let m = measure(&data, &outcome, &truth)?;
-            let wall = outcome.wall.as_secs_f64();
-            println!(
-                "{:>6} {:>9} {:>8.1} {:>+8.1} {:>+8.1} {:>8.1} {:>8.4} {:>8.4}",
-                format!("{n}×{n}"),
-                substeps,
-                wall,
-                m.stretch_pct,
-                m.bend_pct,
-                m.vertex_mm,
-                m.iou_mean,
-                m.iou_min
+        for &tolerance_mm in &args.frame_tolerances_mm {
+            let mut config = setup.config.clone();
+            config.inner.tolerance = tolerance_mm * 1e-3;
+            let (mut iou_points, mut vertex_points) = (Vec::new(), Vec::new());
+            for &n in &args.resolutions {
+                // Setup already applied --estimate-pose to the scene.
+                let mut data = setup.data.clone();
+                data.scene.grid = ClothGrid::new(n.max(2), n.max(2), grid.width, grid.height);
+                data.scene.sim.substeps = Substeps::Fixed(substeps.max(1));
+                let outcome = fit_local(&data, &config, |_| {}, Arc::new(AtomicBool::new(false)))
+                    .with_context(|| {
+                    format!("fit at {n}×{n}, {substeps} substeps, {tolerance_mm} mm")
+                })?;
+                let m = measure(&data, &outcome, &truth)?;
+                let wall = outcome.wall.as_secs_f64();
+                println!(
+                    "{:>6} {:>9} {:>7} {:>8.1} {:>+8.1} {:>+8.1} {:>8.1} {:>8.4} {:>8.4}",
+                    format!("{n}×{n}"),
+                    substeps,
+                    tolerance_mm,
+                    wall,
+                    m.stretch_pct,
+                    m.bend_pct,
+                    m.vertex_mm,
+                    m.iou_mean,
+                    m.iou_min
+                );
+                csv.push(format!(
+                    "{n},{substeps},{wall:.3},{},{},{:.2},{:.2},{:.2},{:.2},{:.5},{:.5},{tolerance_mm}",
+                    outcome.outer_evaluations,
+                    outcome.inner_evaluations,
+                    m.stretch_pct,
+                    m.bend_pct,
+                    m.driven_mm,
+                    m.vertex_mm,
+                    m.iou_mean,
+                    m.iou_min
+                ));
+                iou_points.push((wall, m.iou_mean));
+                vertex_points.push((wall, m.vertex_mm));
+            }
+            let name = format!(
+                "{substeps} substeps, {tolerance_mm} mm (grids {:?})",
+                args.resolutions
             );
-            csv.push(format!(
-                "{n},{substeps},{wall:.3},{},{},{:.2},{:.2},{:.2},{:.2},{:.5},{:.5}",
-                outcome.outer_evaluations,
-                outcome.inner_evaluations,
-                m.stretch_pct,
-                m.bend_pct,
-                m.driven_mm,
-                m.vertex_mm,
-                m.iou_mean,
-                m.iou_min
-            ));
-            points.push((wall, m.iou_mean));
+            iou.push(Series {
+                name: name.clone(),
+                points: iou_points,
+            });
+            vertex.push(Series {
+                name,
+                points: vertex_points,
+            });
         }
-        series.push(Series {
-            name: format!("{substeps} substeps (grids {:?})", args.resolutions),
-            points,
-        });
     }
     write_csv(args.csv.as_deref(), &csv)?;
+    let title = "Fit: run time against accuracy";
     if let Some(path) = &args.plot {
-        line_plot(
-            path,
-            "Fit: run time against accuracy",
-            "wall time (s)",
-            "validation IoU, mean",
-            &series,
-        )?;
+        line_plot(path, title, "wall time (s)", "validation IoU, mean", &iou)?;
+    }
+    if let Some(path) = &args.plot_vertex {
+        let y = "mean vertex distance to the truth (mm)";
+        line_plot(path, title, "wall time (s)", y, &vertex)?;
     }
     Ok(())
 }

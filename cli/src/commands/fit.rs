@@ -38,6 +38,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             lookaheads: args.lookaheads.clone(),
             search_resolution: args.search_resolution,
             frame_wave: args.frame_wave,
+            frame_tolerance: args.frame_tolerance_mm.map(|mm| mm * 1e-3),
         },
     )?;
     let result = runtime()?.block_on(async {

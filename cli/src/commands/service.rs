@@ -98,6 +98,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             lookaheads: args.lookaheads.clone(),
             search_resolution: args.search_resolution,
             frame_wave: args.frame_wave,
+            frame_tolerance: args.frame_tolerance_mm.map(|mm| mm * 1e-3),
         },
     )?;
     runtime()?.block_on(async {

@@ -481,6 +481,13 @@ fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
         wire::non_negative(w, &format!("options.lookaheads[{k}]"))
             .map_err(|e| Status::invalid_argument(e.to_string()))?;
     }
+    if let Some(t) = o.frame_tolerance {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Status::invalid_argument(format!(
+                "options.frame_tolerance: must be a finite number of metres > 0, got {t}"
+            )));
+        }
+    }
     if o.search_resolution == Some(1) {
         return Err(Status::invalid_argument(
             "options.search_resolution: must be 0 (the scene's grid) or >= 2, got 1",
@@ -524,6 +531,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     }
     if let Some(wave) = o.frame_wave {
         config.inner.wave = (wave > 0).then_some(wave as usize);
+    }
+    if let Some(t) = o.frame_tolerance {
+        config.inner.tolerance = t;
     }
     config
 }
@@ -645,4 +655,36 @@ pub fn fit_outcome(r: &pb::FitResult) -> Result<FitOutcome, ConversionError> {
         wall: std::time::Duration::from_secs_f64(r.wall_s.max(0.0)),
         cancelled: r.cancelled,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_frame_tolerance_sets_the_frame_searches_step_tolerance() {
+        let default = fit_config(&pb::JobOptions::default());
+        assert_eq!(
+            default.inner.tolerance,
+            crate::fit::InnerConfig::default().tolerance
+        );
+        let coarse = fit_config(&pb::JobOptions {
+            frame_tolerance: Some(0.004),
+            ..Default::default()
+        });
+        assert_eq!(coarse.inner.tolerance, 0.004);
+        let ok = |t| {
+            check_options(
+                &pb::JobOptions {
+                    frame_tolerance: Some(t),
+                    ..Default::default()
+                },
+                10,
+            )
+        };
+        assert!(ok(0.004).is_ok());
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(ok(bad).is_err(), "{bad}");
+        }
+    }
 }
