@@ -135,6 +135,10 @@ pub struct SubmitArgs {
     /// frame and fits the driven points more coarsely.
     #[arg(long, value_parser = parse_tolerance_mm)]
     pub frame_tolerance_mm: Option<f64>,
+    /// Evaluate every trial of every search, even at a point evaluated before (to measure
+    /// what the cache saves).
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 #[derive(Debug, Args)]
@@ -431,6 +435,10 @@ pub struct FitArgs {
     /// frame and fits the driven points more coarsely.
     #[arg(long, value_parser = parse_tolerance_mm)]
     pub frame_tolerance_mm: Option<f64>,
+    /// Evaluate every trial of every search, even at a point evaluated before (to measure
+    /// what the cache saves).
+    #[arg(long)]
+    pub no_cache: bool,
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.

@@ -365,6 +365,36 @@ fn the_cache_never_evaluates_a_point_twice() {
     }
 }
 
+/// With the cache off a deterministic search takes the same path, every revisit evaluated
+/// again: the same answer at the cost of the hits the cache would have answered.
+#[test]
+fn without_the_cache_the_search_is_the_same_at_more_evaluations() {
+    let variables = vec![Variable::linear(-1.0, 1.0); 3];
+    let run = |cache: bool| {
+        let config = AppsConfig {
+            deterministic: true,
+            cache,
+            ..tolerance(1e-3)
+        };
+        solve(
+            variables.clone(),
+            config,
+            &InlineEvaluator::new(quadratic(&[0.3, -0.6, 0.1])),
+        )
+    };
+    let (cached, uncached) = (run(true), run(false));
+    assert!(cached.cache_hits > 0);
+    assert_eq!(uncached.cache_hits, 0);
+    assert_eq!(uncached.best_x, cached.best_x);
+    assert_eq!(uncached.best_value.to_bits(), cached.best_value.to_bits());
+    assert!(
+        uncached.evaluations > cached.evaluations,
+        "{} evaluations without the cache, {} with it",
+        uncached.evaluations,
+        cached.evaluations
+    );
+}
+
 /// Deterministic mode's results must not depend on scheduling: each evaluation sleeps for a
 /// point-dependent time so results come back in a different order for each thread count.
 #[test]

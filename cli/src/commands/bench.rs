@@ -125,6 +125,21 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             pull: None,
         },
         Variant {
+            name: "no cache",
+            config: FitConfig {
+                outer: AppsConfig {
+                    cache: false,
+                    ..base.outer.clone()
+                },
+                inner: InnerConfig {
+                    cache: false,
+                    ..base.inner.clone()
+                },
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
             name: "adaptive step",
             config: FitConfig {
                 inner: InnerConfig {

@@ -27,6 +27,9 @@ pub struct AppsConfig {
     /// values are reused and duplicates in flight are evaluated once. Default 1e-9, far below
     /// any step, so only round-off separates two such points.
     pub cache_tolerance: f64,
+    /// Answer a trial at a point evaluated before, or in flight, without a second call.
+    /// Default true; false evaluates every trial (to measure what the cache saves).
+    pub cache: bool,
     /// Most evaluator calls (cache hits excluded, the start point included); `None` for no
     /// limit. Evaluations still in flight when it is reached are awaited and used.
     pub max_evaluations: Option<u64>,
@@ -51,6 +54,7 @@ impl Default for AppsConfig {
             sufficient_decrease: 0.01,
             minimum_step: None,
             cache_tolerance: 1e-9,
+            cache: true,
             max_evaluations: None,
             objective_target: None,
             seed: 0,

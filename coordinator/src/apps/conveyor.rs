@@ -40,6 +40,8 @@ pub(crate) struct Conveyor<'a, E> {
     scaling: &'a Scaling,
     cache: Cache,
     tolerance: f64,
+    /// False: every point is evaluated, the cache neither asked nor filled.
+    caching: bool,
     in_flight: Vec<InFlight>,
     running: FuturesUnordered<BoxFuture<'a, (u64, EvalOutcome)>>,
     next_id: u64,
@@ -52,12 +54,19 @@ pub(crate) struct Conveyor<'a, E> {
 }
 
 impl<'a, E: Evaluator> Conveyor<'a, E> {
-    pub(crate) fn new(evaluator: &'a E, scaling: &'a Scaling, tolerance: f64) -> Self {
+    /// A conveyor whose cache (when `caching`) takes points within `tolerance` as one.
+    pub(crate) fn new(
+        evaluator: &'a E,
+        scaling: &'a Scaling,
+        tolerance: f64,
+        caching: bool,
+    ) -> Self {
         Self {
             evaluator,
             scaling,
             cache: Cache::new(tolerance),
             tolerance,
+            caching,
             in_flight: Vec::new(),
             running: FuturesUnordered::new(),
             next_id: 0,
@@ -74,6 +83,9 @@ impl<'a, E: Evaluator> Conveyor<'a, E> {
 
     /// Answers a trial from the cache or attaches it to an identical evaluation in flight.
     pub(crate) fn offer(&mut self, trial: Trial) -> Offer {
+        if !self.caching {
+            return Offer::New(trial);
+        }
         if let Some(outcome) = self.cache.get(&trial.point) {
             self.cache_hits += 1;
             return Offer::Known(trial, outcome.clone());
@@ -119,7 +131,9 @@ impl<'a, E: Evaluator> Conveyor<'a, E> {
         // Every running future has an in-flight entry with its id, pushed together in `submit`.
         let at = self.in_flight.iter().position(|f| f.id == id)?;
         let flight = self.in_flight.swap_remove(at);
-        self.cache.insert(flight.point, outcome.clone());
+        if self.caching {
+            self.cache.insert(flight.point, outcome.clone());
+        }
         Some(Completion {
             x: flight.x,
             outcome,
@@ -156,7 +170,7 @@ mod tests {
             calls.fetch_add(1, Ordering::SeqCst);
             EvalOutcome::Value(x[0] + x[1])
         });
-        let mut conveyor = Conveyor::new(&evaluator, &scaling, 1e-9);
+        let mut conveyor = Conveyor::new(&evaluator, &scaling, 1e-9, true);
         let Offer::New(first) = conveyor.offer(trial(0, vec![0.5, 0.25])) else {
             panic!("an empty conveyor must ask for an evaluation");
         };
@@ -179,5 +193,25 @@ mod tests {
             (conveyor.evaluations, conveyor.merged, conveyor.cache_hits),
             (1, 1, 1)
         );
+    }
+
+    #[test]
+    fn without_the_cache_every_point_is_evaluated() {
+        let problem = Problem::new(vec![Variable::linear(0.0, 10.0); 2]).expect("valid");
+        let scaling = Scaling::new(&problem);
+        let evaluator = InlineEvaluator::new(|x: &[f64]| EvalOutcome::Value(x[0] + x[1]));
+        let mut conveyor = Conveyor::new(&evaluator, &scaling, 1e-9, false);
+        for id in 0..2 {
+            let Offer::New(t) = conveyor.offer(trial(id, vec![0.5, 0.25])) else {
+                panic!("without the cache a point in flight is evaluated again");
+            };
+            conveyor.submit(t.point.clone(), vec![t]);
+        }
+        while block_on(conveyor.next_completion()).is_some() {}
+        assert!(matches!(
+            conveyor.offer(trial(2, vec![0.5, 0.25])),
+            Offer::New(_)
+        ));
+        assert_eq!((conveyor.merged, conveyor.cache_hits), (0, 0));
     }
 }

@@ -46,7 +46,7 @@ impl<'a, E: Evaluator> Search<'a, E> {
         Self {
             config,
             scaling,
-            conveyor: Conveyor::new(evaluator, scaling, config.cache_tolerance),
+            conveyor: Conveyor::new(evaluator, scaling, config.cache_tolerance, config.cache),
             gss: GssIterator::new(start.point.clone(), None, &start.steps, config),
             progress,
             started: Instant::now(),

@@ -150,6 +150,9 @@ pub struct InnerConfig {
     /// error during its search; doubles the simulations but keeps the search from buying a
     /// good fit now with momentum that ruins the next frames. Default 0.5.
     pub lookahead: f64,
+    /// Answer a frame search's trial at a point it tried before from its cache
+    /// ([`AppsConfig::cache`]). Default on.
+    pub cache: bool,
 }
 
 impl Default for InnerConfig {
@@ -165,6 +168,7 @@ impl Default for InnerConfig {
             warm_start: true,
             smoothness: 0.0,
             lookahead: 0.5,
+            cache: true,
         }
     }
 }

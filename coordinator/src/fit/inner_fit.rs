@@ -318,6 +318,7 @@ async fn fit_one_frame(
         max_evaluations: Some(config.max_evaluations),
         deterministic: true,
         max_concurrent: config.wave,
+        cache: config.cache,
         ..AppsConfig::default()
     };
     // The search's best value bounds the look-aheads, so that which are skipped does not

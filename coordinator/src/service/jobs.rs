@@ -535,6 +535,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(t) = o.frame_tolerance {
         config.inner.tolerance = t;
     }
+    if let Some(c) = o.cache {
+        (config.outer.cache, config.inner.cache) = (c, c);
+    }
     config
 }
 

@@ -22,6 +22,7 @@ pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
         lookahead: c.lookahead,
         guided_step: Some(c.guided_step),
         wave: c.wave.map(|w| u32::try_from(w).unwrap_or(u32::MAX)),
+        cache: (!c.cache).then_some(false),
     }
 }
 
@@ -55,6 +56,7 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
         warm_start: s.warm_start,
         smoothness: non_negative(s.smoothness, "smoothness")?,
         lookahead: non_negative(s.lookahead, "lookahead")?,
+        cache: s.cache.unwrap_or(true),
     })
 }
 
@@ -515,4 +517,33 @@ pub fn step_value(
 
 pub fn vec3s(points: &[Vec3]) -> Vec<pb::Vec3> {
     points.iter().map(pb::Vec3::from).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Inner settings cross the wire unchanged, and settings from before a field existed
+    /// read as its default.
+    #[test]
+    fn inner_settings_round_trip() {
+        let configs = [
+            InnerConfig::default(),
+            InnerConfig {
+                cache: false,
+                tolerance: 0.004,
+                wave: None,
+                adaptive_step: true,
+                ..InnerConfig::default()
+            },
+        ];
+        for c in configs {
+            assert_eq!(inner_config(&inner_settings(&c)).expect("valid"), c);
+        }
+        let older = pb::InnerSettings {
+            cache: None,
+            ..inner_settings(&InnerConfig::default())
+        };
+        assert!(inner_config(&older).expect("valid").cache);
+    }
 }
