@@ -108,56 +108,50 @@ fn a_scene_with_no_free_parameters_is_fitted_at_its_fabric() {
     }
 }
 
-/// The one-frame simulations `clothfit fit` of the fixed-fabric scene in `dir` ran with
-/// `extra` arguments, its result written under `out`.
-fn simulations(dir: &str, out: &std::path::Path, extra: &[&str]) -> u64 {
-    let out = out.to_str().unwrap();
-    let args = [
-        "fit",
-        dir,
-        "--out",
-        out,
-        "--threads",
-        "2",
-        "--lookaheads",
-        "0.5",
-    ];
-    let stdout = clothfit(&[&args[..], extra].concat()).success().stdout();
-    // "… (0 stopped early), N one-frame simulations, …"
-    let count = stdout
-        .split(" one-frame simulations")
-        .next()
-        .and_then(|head| head.rsplit(' ').next())
-        .and_then(|n| n.parse::<u64>().ok());
-    count.unwrap_or_else(|| panic!("no simulation count in {stdout}"))
+/// The one-frame simulations `clothfit fit` ran on a fixed-fabric scene, with `baseline` and
+/// then with `variant` arguments.
+fn simulations(baseline: &[&str], variant: &[&str]) -> (u64, u64) {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    fixed_fabric_scene(&scene);
+    let dir = scene.to_str().unwrap();
+    let run = |name: &str, extra: &[&str]| {
+        let out = tmp.path().join(name);
+        let out = out.to_str().unwrap();
+        let args = [
+            "fit",
+            dir,
+            "--out",
+            out,
+            "--threads",
+            "2",
+            "--lookaheads",
+            "0.5",
+        ];
+        let stdout = clothfit(&[&args[..], extra].concat()).success().stdout();
+        // "… (0 stopped early), N one-frame simulations, …"
+        let count = stdout
+            .split(" one-frame simulations")
+            .next()
+            .and_then(|head| head.rsplit(' ').next())
+            .and_then(|n| n.parse::<u64>().ok());
+        count.unwrap_or_else(|| panic!("no simulation count in {stdout}"))
+    };
+    (run("baseline", baseline), run("variant", variant))
 }
 
 /// `--frame-tolerance-mm` reaches the frame searches: a coarser tolerance stops each one
 /// sooner.
 #[test]
 fn a_coarser_frame_tolerance_runs_fewer_simulations() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = tmp.path().join("scene");
-    fixed_fabric_scene(&scene);
-    let dir = scene.to_str().unwrap();
-    let fine = simulations(dir, &tmp.path().join("fine"), &[]);
-    let coarse = simulations(
-        dir,
-        &tmp.path().join("coarse"),
-        &["--frame-tolerance-mm", "8"],
-    );
+    let (fine, coarse) = simulations(&[], &["--frame-tolerance-mm", "8"]);
     assert!(coarse < fine, "8 mm: {coarse} simulations, 2 mm: {fine}");
 }
 
 /// `--no-cache` reaches the frame searches: points they revisit are simulated again.
 #[test]
 fn without_the_cache_revisited_points_are_simulated_again() {
-    let tmp = tempfile::tempdir().unwrap();
-    let scene = tmp.path().join("scene");
-    fixed_fabric_scene(&scene);
-    let dir = scene.to_str().unwrap();
-    let cached = simulations(dir, &tmp.path().join("cached"), &[]);
-    let uncached = simulations(dir, &tmp.path().join("uncached"), &["--no-cache"]);
+    let (cached, uncached) = simulations(&[], &["--no-cache"]);
     assert!(
         uncached > cached,
         "without the cache {uncached} simulations, with it {cached}"

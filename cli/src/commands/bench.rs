@@ -265,19 +265,14 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             ms_per_inner, m.stretch_pct, m.bend_pct, m.driven_mm, m.vertex_mm, m.iou_mean, m.iou_min
         );
         csv.push(format!(
-            "{},{:.3},{},{},{},{:.4},{:.2},{:.2},{:.2},{:.2},{:.5},{:.5}",
+            "{},{:.3},{},{},{},{:.4},{}",
             v.name,
             outcome.wall.as_secs_f64(),
             outcome.outer_evaluations,
             outcome.abandoned,
             outcome.inner_evaluations,
             ms_per_inner,
-            m.stretch_pct,
-            m.bend_pct,
-            m.driven_mm,
-            m.vertex_mm,
-            m.iou_mean,
-            m.iou_min
+            m.csv_fields()
         ));
     }
     write_csv(args.csv.as_deref(), &csv)?;
@@ -292,6 +287,22 @@ pub(crate) struct Accuracy {
     pub vertex_mm: f64,
     pub iou_mean: f64,
     pub iou_min: f64,
+}
+
+impl Accuracy {
+    /// The CSV fields `stretch_error_pct,bend_error_pct,driven_mm,vertex_mm,
+    /// validation_iou_mean,validation_iou_min`.
+    fn csv_fields(&self) -> String {
+        format!(
+            "{:.2},{:.2},{:.2},{:.2},{:.5},{:.5}",
+            self.stretch_pct,
+            self.bend_pct,
+            self.driven_mm,
+            self.vertex_mm,
+            self.iou_mean,
+            self.iou_min
+        )
+    }
 }
 
 /// What generated a synthetic scene.
@@ -394,15 +405,10 @@ fn run_sweep(args: &BenchFitArgs) -> Result<()> {
                     m.iou_min
                 );
                 csv.push(format!(
-                    "{n},{substeps},{wall:.3},{},{},{:.2},{:.2},{:.2},{:.2},{:.5},{:.5},{tolerance_mm}",
+                    "{n},{substeps},{wall:.3},{},{},{},{tolerance_mm}",
                     outcome.outer_evaluations,
                     outcome.inner_evaluations,
-                    m.stretch_pct,
-                    m.bend_pct,
-                    m.driven_mm,
-                    m.vertex_mm,
-                    m.iou_mean,
-                    m.iou_min
+                    m.csv_fields()
                 ));
                 iou_points.push((wall, m.iou_mean));
                 vertex_points.push((wall, m.vertex_mm));
