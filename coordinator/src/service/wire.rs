@@ -22,7 +22,7 @@ pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
         lookahead: c.lookahead,
         guided_step: Some(c.guided_step),
         wave: c.wave.map(|w| u32::try_from(w).unwrap_or(u32::MAX)),
-        cache: (!c.cache).then_some(false),
+        cache: Some(c.cache),
     }
 }
 
