@@ -135,6 +135,11 @@ pub struct SubmitArgs {
     /// frame and fits the driven points more coarsely.
     #[arg(long, value_parser = parse_tolerance_mm)]
     pub frame_tolerance_mm: Option<f64>,
+    /// Step tolerance, mm, of the frame searches that only rank fabrics (the pose trials,
+    /// the pilot and the fabric candidates); the fits over every frame, which give the
+    /// result, keep the frame tolerance. Default: the frame tolerance throughout.
+    #[arg(long, value_parser = parse_tolerance_mm)]
+    pub search_frame_tolerance_mm: Option<f64>,
     /// Evaluate every trial of every search, even at a point evaluated before (to measure
     /// what the cache saves).
     #[arg(long)]
@@ -435,6 +440,11 @@ pub struct FitArgs {
     /// frame and fits the driven points more coarsely.
     #[arg(long, value_parser = parse_tolerance_mm)]
     pub frame_tolerance_mm: Option<f64>,
+    /// Step tolerance, mm, of the frame searches that only rank fabrics (the pose trials,
+    /// the pilot and the fabric candidates); the fits over every frame, which give the
+    /// result, keep the frame tolerance. Default: the frame tolerance throughout.
+    #[arg(long, value_parser = parse_tolerance_mm)]
+    pub search_frame_tolerance_mm: Option<f64>,
     /// Evaluate every trial of every search, even at a point evaluated before (to measure
     /// what the cache saves).
     #[arg(long)]

@@ -148,6 +148,18 @@ fn a_coarser_frame_tolerance_runs_fewer_simulations() {
     assert!(coarse < fine, "8 mm: {coarse} simulations, 2 mm: {fine}");
 }
 
+/// `--search-frame-tolerance-mm` reaches the search's frame searches (here the pose trials,
+/// the scene having no free fabric parameter): a coarser one stops them sooner.
+#[test]
+fn a_coarser_search_frame_tolerance_runs_fewer_simulations() {
+    let pose = ["--estimate-pose"];
+    let (fine, coarse) = simulations(
+        &pose,
+        &[&pose[..], &["--search-frame-tolerance-mm", "8"]].concat(),
+    );
+    assert!(coarse < fine, "8 mm: {coarse} simulations, 2 mm: {fine}");
+}
+
 /// `--no-cache` reaches the frame searches: points they revisit are simulated again.
 #[test]
 fn without_the_cache_revisited_points_are_simulated_again() {

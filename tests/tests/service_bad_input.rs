@@ -107,6 +107,7 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             guide: Vec::new(),
             lookahead: None,
             coarse: None,
+            tolerance: None,
         }],
     }
 }
@@ -767,6 +768,22 @@ async fn a_frame_tolerance_of_zero_or_nan_names_options_frame_tolerance() {
         };
         rejects_submission(set, &["options.frame_tolerance", "> 0"]).await;
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_search_frame_tolerance_of_zero_or_nan_names_its_option() {
+    for bad in [0.0, -0.001, f64::NAN, f64::INFINITY] {
+        let set = move |r: &mut pb::SubmitJobRequest| {
+            r.options.as_mut().expect("options").search_frame_tolerance = Some(bad);
+        };
+        rejects_submission(set, &["options.search_frame_tolerance", "> 0"]).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn evaluate_with_a_tolerance_of_zero_names_the_candidates_tolerance() {
+    let zero = |r: &mut pb::EvaluateRequest| r.candidates[0].tolerance = Some(0.0);
+    worker_rejects(zero, Code::InvalidArgument, &["candidates[0].tolerance"]).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

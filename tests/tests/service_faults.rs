@@ -41,6 +41,7 @@ fn options() -> pb::JobOptions {
         search_resolution: None,
         frame_wave: None,
         frame_tolerance: None,
+        search_frame_tolerance: None,
         cache: None,
     }
 }

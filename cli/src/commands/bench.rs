@@ -206,6 +206,14 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             pull: None,
         },
         Variant {
+            name: "4 mm search tolerance",
+            config: FitConfig {
+                search_tolerance: Some(0.004),
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
             name: "silhouette pull",
             config: base.clone(),
             pull: Some(SilhouettePull {

@@ -99,6 +99,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             search_resolution: args.search_resolution,
             frame_wave: args.frame_wave,
             frame_tolerance: args.frame_tolerance_mm.map(|mm| mm * 1e-3),
+            search_frame_tolerance: args.search_frame_tolerance_mm.map(|mm| mm * 1e-3),
             cache: args.no_cache.then_some(false),
         },
     )?;

@@ -47,6 +47,12 @@ pub struct FitConfig {
     ///
     /// [`Trial::coarse`]: super::Trial::coarse
     pub search_resolution: Option<u32>,
+    /// Step tolerance, m, of the frame searches of the outer search's trials (the pose
+    /// trials, the pilot and the fabric candidates), when not `InnerConfig::tolerance`; the
+    /// fits over every frame, which give the result and choose the next stage, keep
+    /// `InnerConfig::tolerance`. A candidate only has to rank fabrics, which a coarser motion
+    /// does nearly as well for fewer trials. Default `None`.
+    pub search_tolerance: Option<f64>,
 }
 
 /// Continuation over frames: the outer search first fits the fabric to the first
@@ -190,6 +196,7 @@ impl Default for FitConfig {
             continuation: Some(Continuation::default()),
             lookaheads: DEFAULT_LOOKAHEADS.to_vec(),
             search_resolution: None,
+            search_tolerance: None,
         }
     }
 }

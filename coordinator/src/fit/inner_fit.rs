@@ -76,10 +76,12 @@ pub async fn fit_frames_with(
         frames,
         abandon_above,
         lookahead,
+        tolerance,
         ..
     } = *trial;
     let config = &InnerConfig {
         lookahead: lookahead.unwrap_or(config.lookahead),
+        tolerance: tolerance.unwrap_or(config.tolerance),
         ..config.clone()
     };
     let start = ClothState::at_rest(scene.grid.flat_positions(&pose));

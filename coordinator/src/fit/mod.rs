@@ -18,7 +18,7 @@ pub use two_layer::{fabric_at, fit, fit_local, FitError, FitOutcome};
 
 /// A small rendered lift-corner scene (4×4 particles, 64×48 images) for the fit's unit tests.
 #[cfg(test)]
-fn small_lift_corner(frames: u32) -> clothfit_cloth::scene::SceneData {
+pub(crate) fn small_lift_corner(frames: u32) -> clothfit_cloth::scene::SceneData {
     use clothfit_cloth::model::Pose;
     use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
     let params = LiftCornerParams {

@@ -29,6 +29,8 @@ pub struct Trial {
     pub guide: Option<Arc<Guide>>,
     /// The weight of each frame search's look-ahead, when not `InnerConfig::lookahead`.
     pub lookahead: Option<f64>,
+    /// The step tolerance of each frame search, m, when not `InnerConfig::tolerance`.
+    pub tolerance: Option<f64>,
     /// Simulate the scene's cloth with at most this many particles along a side
     /// ([`Scene::coarsened`]); `None`, or a grid no larger already: the scene's own grid.
     pub coarse: Option<u32>,
@@ -47,6 +49,7 @@ impl Trial {
             abandon_above: None,
             guide: None,
             lookahead: None,
+            tolerance: None,
             coarse: None,
         }
     }

@@ -116,6 +116,12 @@ async fn fit_async(
         );
     }
     let searched = |trial: Trial| Trial { coarse, ..trial };
+    // The pose trials, the pilot and the candidates: only they take the search's tolerance.
+    let tolerance = config.search_tolerance;
+    let ranking = |trial: Trial| Trial {
+        tolerance,
+        ..searched(trial)
+    };
 
     let (pose, pose_estimate) = match scene.initial {
         InitialPose::Known(pose) => (pose, None),
@@ -131,7 +137,7 @@ async fn fit_async(
             );
             let trials = candidates
                 .iter()
-                .map(|p| runner.run(searched(Trial::new(scene.fabric, *p, trial_frames))));
+                .map(|p| runner.run(ranking(Trial::new(scene.fabric, *p, trial_frames))));
             let outcomes = futures::future::join_all(trials).await;
             inner_evaluations += outcomes.iter().map(|o| o.evaluations).sum::<u64>();
             let best = candidates
@@ -223,7 +229,7 @@ async fn fit_async(
             // The pilot: the start's own motion, which every candidate of the stage then
             // starts from, so that they are compared from the same start.
             let pilot = runner
-                .run(searched(Trial::new(fabric_at(&x), pose, stage_frames)))
+                .run(ranking(Trial::new(fabric_at(&x), pose, stage_frames)))
                 .await;
             inner_evaluations += pilot.evaluations;
             if pilot.failure.is_none() {
@@ -243,6 +249,7 @@ async fn fit_async(
             early_abandon: config.early_abandon,
             guide: stage_guide.clone(),
             coarse,
+            tolerance,
             cancel: Arc::clone(&cancel),
         };
         info!(stage = k, frames = stage_frames, "outer search");
@@ -270,14 +277,16 @@ async fn fit_async(
             break;
         }
         if stage_frames == frames {
-            // The search's best is the fit with the search's own look-ahead; the others
-            // start from the same guide.
+            // The search's best is the fit with the search's own look-ahead, unless the
+            // search ran at its own tolerance; the others start from the same guide.
             let trial = Trial {
                 guide: stage_guide,
                 ..Trial::new(fabric, pose, frames)
             };
-            let known = (config.inner.lookahead, outcome);
-            let (outcome, evaluations) = best_lookahead(runner, trial, config, Some(known)).await;
+            let known = tolerance
+                .is_none()
+                .then_some((config.inner.lookahead, outcome));
+            let (outcome, evaluations) = best_lookahead(runner, trial, config, known).await;
             inner_evaluations += evaluations;
             best = Some((fabric, outcome));
             break;
@@ -489,6 +498,8 @@ struct OuterStage<'a, R, F> {
     guide: Option<Arc<Guide>>,
     /// The trials' `coarse`.
     coarse: Option<u32>,
+    /// The trials' `tolerance`.
+    tolerance: Option<f64>,
     cancel: Arc<AtomicBool>,
 }
 
@@ -579,6 +590,7 @@ where
             abandon_above: stage.early_abandon.then_some(best),
             guide: stage.guide.clone(),
             coarse: stage.coarse,
+            tolerance: stage.tolerance,
             ..Trial::new(fabric, stage.pose, stage.frames)
         };
         async move {
@@ -868,6 +880,39 @@ mod tests {
                 assert_eq!(*guide, best.1.driven[..FOLLOWED as usize]);
             }
             assert!(fine
+                .iter()
+                .any(|(_, o)| o.frame_errors == outcome.best.frame_errors));
+        }
+    }
+
+    #[test]
+    fn the_search_ranks_fabrics_at_its_own_tolerance_and_the_result_at_the_frames() {
+        for continuation in [None, Some(Continuation::default())] {
+            let runner = Recorded {
+                runner: lost_tail(),
+                trials: Mutex::new(Vec::new()),
+            };
+            let config = FitConfig {
+                continuation,
+                search_tolerance: Some(0.004),
+                ..FitConfig::default()
+            };
+            let outcome = fit_by(&runner, config);
+            let trials = runner.trials.into_inner().unwrap();
+            // The pilot and the candidates run at the search's tolerance; the fits over every
+            // frame, one per look-ahead weight, at the frame searches' own, and the search's
+            // best fit does not stand in for its weight's.
+            let (fits, search): (Vec<_>, Vec<_>) =
+                trials.iter().partition(|(t, _)| t.lookahead.is_some());
+            assert!(search.len() > 10, "{} search trials", search.len());
+            assert!(search.iter().all(|(t, _)| t.tolerance == Some(0.004)));
+            assert!(fits.iter().all(|(t, _)| t.tolerance.is_none()));
+            let weights: Vec<f64> = fits.iter().filter_map(|(t, _)| t.lookahead).collect();
+            assert!(
+                weights.ends_with(&FitConfig::default().lookaheads),
+                "{weights:?}"
+            );
+            assert!(fits
                 .iter()
                 .any(|(_, o)| o.frame_errors == outcome.best.frame_errors));
         }

@@ -481,10 +481,13 @@ fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
         wire::non_negative(w, &format!("options.lookaheads[{k}]"))
             .map_err(|e| Status::invalid_argument(e.to_string()))?;
     }
-    if let Some(t) = o.frame_tolerance {
-        if !(t.is_finite() && t > 0.0) {
+    for (name, t) in [
+        ("frame_tolerance", o.frame_tolerance),
+        ("search_frame_tolerance", o.search_frame_tolerance),
+    ] {
+        if let Some(t) = t.filter(|t| !(t.is_finite() && *t > 0.0)) {
             return Err(Status::invalid_argument(format!(
-                "options.frame_tolerance: must be a finite number of metres > 0, got {t}"
+                "options.{name}: must be a finite number of metres > 0, got {t}"
             )));
         }
     }
@@ -535,6 +538,7 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(t) = o.frame_tolerance {
         config.inner.tolerance = t;
     }
+    config.search_tolerance = o.search_frame_tolerance;
     if let Some(c) = o.cache {
         (config.outer.cache, config.inner.cache) = (c, c);
     }
@@ -688,6 +692,35 @@ mod tests {
         assert!(ok(0.004).is_ok());
         for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
             assert!(ok(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_search_frame_tolerance_sets_the_searchs_trials_tolerance_alone() {
+        assert_eq!(
+            fit_config(&pb::JobOptions::default()).search_tolerance,
+            None
+        );
+        let config = fit_config(&pb::JobOptions {
+            search_frame_tolerance: Some(0.004),
+            ..Default::default()
+        });
+        assert_eq!(config.search_tolerance, Some(0.004));
+        assert_eq!(
+            config.inner.tolerance,
+            crate::fit::InnerConfig::default().tolerance
+        );
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let options = pb::JobOptions {
+                search_frame_tolerance: Some(bad),
+                ..Default::default()
+            };
+            let e = check_options(&options, 10).expect_err("rejected");
+            assert!(
+                e.message().contains("options.search_frame_tolerance"),
+                "{bad}: {}",
+                e.message()
+            );
         }
     }
 }

@@ -27,15 +27,6 @@ pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
 }
 
 pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionError> {
-    let positive = |v: f64, field: &str| {
-        finite(v, field).and_then(|v| {
-            if v > 0.0 {
-                Ok(v)
-            } else {
-                Err(ConversionError::new(field, format!("must be > 0, got {v}")))
-            }
-        })
-    };
     if s.max_evaluations == 0 {
         return Err(ConversionError::new("max_evaluations", "must be >= 1"));
     }
@@ -57,6 +48,17 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
         smoothness: non_negative(s.smoothness, "smoothness")?,
         lookahead: non_negative(s.lookahead, "lookahead")?,
         cache: s.cache.unwrap_or(true),
+    })
+}
+
+/// `v` when it is finite and above 0, else an error naming `field`.
+fn positive(v: f64, field: &str) -> Result<f64, ConversionError> {
+    finite(v, field).and_then(|v| {
+        if v > 0.0 {
+            Ok(v)
+        } else {
+            Err(ConversionError::new(field, format!("must be > 0, got {v}")))
+        }
     })
 }
 
@@ -90,6 +92,7 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
             .collect(),
         lookahead: t.lookahead,
         coarse: t.coarse,
+        tolerance: t.tolerance,
     }
 }
 
@@ -124,6 +127,7 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         .lookahead
         .map(|w| non_negative(w, "lookahead"))
         .transpose()?;
+    let tolerance = c.tolerance.map(|t| positive(t, "tolerance")).transpose()?;
     Ok(Trial {
         fabric,
         pose,
@@ -131,6 +135,7 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         abandon_above,
         guide: guide(&c.guide, scene.driven.len(), c.frames)?.map(Arc::new),
         lookahead,
+        tolerance,
         coarse: coarse(c)?,
     })
 }
@@ -291,6 +296,9 @@ pub fn trial_key(t: &Trial) -> String {
     if let Some(side) = t.coarse {
         key.push_str(&format!("-c{side}"));
     }
+    if let Some(tolerance) = t.tolerance {
+        key.push_str(&format!("-t{:016x}", tolerance.to_bits()));
+    }
     key
 }
 
@@ -315,6 +323,7 @@ pub fn step_candidate(
         guide: Vec::new(),
         lookahead: None,
         coarse,
+        tolerance: None,
         step: Some(pb::FrameStep {
             frame: step.frame,
             state_id,
@@ -545,5 +554,29 @@ mod tests {
             ..inner_settings(&InnerConfig::default())
         };
         assert!(inner_config(&older).expect("valid").cache);
+    }
+
+    /// A trial's own frame tolerance crosses the wire, keys its results apart from the same
+    /// trial's at the settings' tolerance, and is rejected unless finite and above 0.
+    #[test]
+    fn a_trials_tolerance_round_trips_and_is_checked() {
+        let scene = crate::fit::small_lift_corner(5).scene;
+        let plain = Trial::new(scene.fabric, Default::default(), 5);
+        let coarse = Trial {
+            tolerance: Some(0.004),
+            ..plain.clone()
+        };
+        for t in [&plain, &coarse] {
+            assert_eq!(trial(&candidate(1, t), &scene).expect("valid"), *t);
+        }
+        assert_ne!(trial_key(&plain), trial_key(&coarse));
+        for bad in [0.0, -0.001, f64::NAN, f64::INFINITY] {
+            let c = pb::Candidate {
+                tolerance: Some(bad),
+                ..candidate(1, &plain)
+            };
+            let e = trial(&c, &scene).expect_err("rejected");
+            assert!(e.to_string().contains("tolerance"), "{bad}: {e}");
+        }
     }
 }
