@@ -761,22 +761,21 @@ async fn a_search_resolution_of_one_names_options_search_resolution() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_frame_tolerance_of_zero_or_nan_names_options_frame_tolerance() {
-    for bad in [0.0, -0.001, f64::NAN, f64::INFINITY] {
-        let set = move |r: &mut pb::SubmitJobRequest| {
-            r.options.as_mut().expect("options").frame_tolerance = Some(bad);
-        };
-        rejects_submission(set, &["options.frame_tolerance", "> 0"]).await;
-    }
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_search_frame_tolerance_of_zero_or_nan_names_its_option() {
-    for bad in [0.0, -0.001, f64::NAN, f64::INFINITY] {
-        let set = move |r: &mut pb::SubmitJobRequest| {
-            r.options.as_mut().expect("options").search_frame_tolerance = Some(bad);
-        };
-        rejects_submission(set, &["options.search_frame_tolerance", "> 0"]).await;
+async fn a_frame_tolerance_of_zero_or_nan_names_its_option() {
+    type Field = fn(&mut pb::JobOptions) -> &mut Option<f64>;
+    let fields: [(&str, Field); 2] = [
+        ("options.frame_tolerance", |o| &mut o.frame_tolerance),
+        ("options.search_frame_tolerance", |o| {
+            &mut o.search_frame_tolerance
+        }),
+    ];
+    for (name, field) in fields {
+        for bad in [0.0, -0.001, f64::NAN, f64::INFINITY] {
+            let set = move |r: &mut pb::SubmitJobRequest| {
+                *field(r.options.as_mut().expect("options")) = Some(bad);
+            };
+            rejects_submission(set, &[name, "> 0"]).await;
+        }
     }
 }
 

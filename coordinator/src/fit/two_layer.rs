@@ -706,6 +706,16 @@ mod tests {
         outcome
     }
 
+    /// The fit by a [`Recorded`] stand-in, and the trials it ran.
+    fn recorded_fit(config: FitConfig) -> (FitOutcome, Vec<(Trial, TrialOutcome)>) {
+        let runner = Recorded {
+            runner: lost_tail(),
+            trials: Mutex::new(Vec::new()),
+        };
+        let outcome = fit_by(&runner, config);
+        (outcome, runner.trials.into_inner().unwrap())
+    }
+
     /// The stand-in's driven points rest where the small scene's do.
     fn lost_tail() -> LostTail {
         let data = super::super::small_lift_corner(FRAMES);
@@ -730,17 +740,11 @@ mod tests {
     #[test]
     fn every_candidate_of_a_stage_starts_from_the_start_fabrics_motion() {
         for guide in [true, false] {
-            let runner = Recorded {
-                runner: lost_tail(),
-                trials: Mutex::new(Vec::new()),
-            };
-            let config = FitConfig {
+            let (outcome, trials) = recorded_fit(FitConfig {
                 guide,
                 continuation: None,
                 ..FitConfig::default()
-            };
-            let outcome = fit_by(&runner, config);
-            let trials = runner.trials.into_inner().unwrap();
+            });
             assert!(trials.len() > 10, "{} trials", trials.len());
             // The first trial is the start fabric's, unguided: with guides, a pilot outside
             // the search, so one more trial than outer evaluations.
@@ -849,17 +853,11 @@ mod tests {
     #[test]
     fn the_search_simulates_a_coarse_cloth_and_the_result_the_scenes() {
         for continuation in [None, Some(Continuation::default())] {
-            let runner = Recorded {
-                runner: lost_tail(),
-                trials: Mutex::new(Vec::new()),
-            };
-            let config = FitConfig {
+            let (outcome, trials) = recorded_fit(FitConfig {
                 continuation,
                 search_resolution: Some(3),
                 ..FitConfig::default()
-            };
-            let outcome = fit_by(&runner, config);
-            let trials = runner.trials.into_inner().unwrap();
+            });
             // The last trials are the result's fits, one per look-ahead weight, on the
             // scene's 4 × 4 grid; every trial before them, the search's, on a 3 × 3 one.
             let weights = FitConfig::default().lookaheads;
@@ -888,17 +886,11 @@ mod tests {
     #[test]
     fn the_search_ranks_fabrics_at_its_own_tolerance_and_the_result_at_the_frames() {
         for continuation in [None, Some(Continuation::default())] {
-            let runner = Recorded {
-                runner: lost_tail(),
-                trials: Mutex::new(Vec::new()),
-            };
-            let config = FitConfig {
+            let (outcome, trials) = recorded_fit(FitConfig {
                 continuation,
                 search_tolerance: Some(0.004),
                 ..FitConfig::default()
-            };
-            let outcome = fit_by(&runner, config);
-            let trials = runner.trials.into_inner().unwrap();
+            });
             // The pilot and the candidates run at the search's tolerance; the fits over every
             // frame, one per look-ahead weight, at the frame searches' own, and the search's
             // best fit does not stand in for its weight's.
