@@ -278,13 +278,13 @@ async fn fit_async(
         }
         if stage_frames == frames {
             // The search's best is the fit with the search's own look-ahead, unless the
-            // search ran at its own tolerance; the others start from the same guide.
+            // search ran at another tolerance; the others start from the same guide.
             let trial = Trial {
                 guide: stage_guide,
                 ..Trial::new(fabric, pose, frames)
             };
             let known = tolerance
-                .is_none()
+                .is_none_or(|t| t == config.inner.tolerance)
                 .then_some((config.inner.lookahead, outcome));
             let (outcome, evaluations) = best_lookahead(runner, trial, config, known).await;
             inner_evaluations += evaluations;
@@ -908,6 +908,14 @@ mod tests {
                 .iter()
                 .any(|(_, o)| o.frame_errors == outcome.best.frame_errors));
         }
+        // At the frame searches' own tolerance, the search's best fit stands in again.
+        let (_, trials) = recorded_fit(FitConfig {
+            continuation: None,
+            search_tolerance: Some(FitConfig::default().inner.tolerance),
+            ..FitConfig::default()
+        });
+        let weights: Vec<f64> = trials.iter().filter_map(|(t, _)| t.lookahead).collect();
+        assert_eq!(weights, [1.0, 2.0, 3.0]);
     }
 
     #[test]
