@@ -144,6 +144,10 @@ pub struct SubmitArgs {
     /// what the cache saves).
     #[arg(long)]
     pub no_cache: bool,
+    /// Run the fits over every frame side by side, one per look-ahead weight, and after each
+    /// frame let one that lost the cloth go on from the best that follows it.
+    #[arg(long)]
+    pub rescue: bool,
 }
 
 #[derive(Debug, Args)]
@@ -449,6 +453,10 @@ pub struct FitArgs {
     /// what the cache saves).
     #[arg(long)]
     pub no_cache: bool,
+    /// Run the fits over every frame side by side, one per look-ahead weight, and after each
+    /// frame let one that lost the cloth go on from the best that follows it.
+    #[arg(long)]
+    pub rescue: bool,
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.

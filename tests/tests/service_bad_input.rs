@@ -108,6 +108,7 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             lookahead: None,
             coarse: None,
             tolerance: None,
+            chains: None,
         }],
     }
 }
@@ -783,6 +784,22 @@ async fn a_frame_tolerance_of_zero_or_nan_names_its_option() {
 async fn evaluate_with_a_tolerance_of_zero_names_the_candidates_tolerance() {
     let zero = |r: &mut pb::EvaluateRequest| r.candidates[0].tolerance = Some(0.0);
     worker_rejects(zero, Code::InvalidArgument, &["candidates[0].tolerance"]).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn evaluate_with_a_negative_chain_weight_names_the_candidates_chains() {
+    let negative = |r: &mut pb::EvaluateRequest| {
+        r.candidates[0].chains = Some(pb::Chains {
+            lookaheads: vec![0.5, -2.0],
+            lost_error: 0.05,
+        })
+    };
+    worker_rejects(
+        negative,
+        Code::InvalidArgument,
+        &["candidates[0].chains.lookaheads[1]", ">= 0"],
+    )
+    .await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -43,6 +43,7 @@ fn options() -> pb::JobOptions {
         frame_tolerance: None,
         search_frame_tolerance: None,
         cache: None,
+        rescue: None,
     }
 }
 

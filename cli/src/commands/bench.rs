@@ -214,6 +214,14 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             pull: None,
         },
         Variant {
+            name: "rescue",
+            config: FitConfig {
+                rescue: true,
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
             name: "silhouette pull",
             config: base.clone(),
             pull: Some(SilhouettePull {

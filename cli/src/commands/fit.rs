@@ -41,6 +41,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             frame_tolerance: args.frame_tolerance_mm.map(|mm| mm * 1e-3),
             search_frame_tolerance: args.search_frame_tolerance_mm.map(|mm| mm * 1e-3),
             cache: args.no_cache.then_some(false),
+            rescue: args.rescue.then_some(true),
         },
     )?;
     let result = runtime()?.block_on(async {

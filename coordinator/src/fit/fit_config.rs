@@ -53,6 +53,14 @@ pub struct FitConfig {
     /// `InnerConfig::tolerance`. A candidate only has to rank fabrics, which a coarser motion
     /// does nearly as well for fewer trials. Default `None`.
     pub search_tolerance: Option<f64>,
+    /// Run the fits over every frame (one per weight of `lookaheads`) side by side, frame by
+    /// frame, and after each frame let a fit that lost the cloth (frame error above
+    /// [`FitConfig::lost_error`]) go on from the best of those that follow it
+    /// ([`Trial::chains`]). The same simulations per frame as separate fits, but a lost fit
+    /// no longer runs on lost. Default off.
+    ///
+    /// [`Trial::chains`]: super::Trial::chains
+    pub rescue: bool,
 }
 
 /// Continuation over frames: the outer search first fits the fabric to the first
@@ -197,6 +205,7 @@ impl Default for FitConfig {
             lookaheads: DEFAULT_LOOKAHEADS.to_vec(),
             search_resolution: None,
             search_tolerance: None,
+            rescue: false,
         }
     }
 }

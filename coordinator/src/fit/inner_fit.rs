@@ -63,6 +63,11 @@ pub fn fit_frames(
 /// [`fit_frames`] with each frame's trials run by `steps` (made for the trial's pose and
 /// fabric, and `scene` as the trial simulates it), which may run them anywhere and several
 /// at once; the search folds them in a fixed order, so the fit is the same wherever they run.
+///
+/// With [`Trial::chains`], one fit per look-ahead weight runs frame by frame beside the
+/// others, and after each frame a fit that lost the cloth (frame error above the chains'
+/// `lost_error`) goes on from the best one that follows it; the outcome is the best fit,
+/// with the simulations of all of them.
 pub async fn fit_frames_with(
     steps: &impl FrameStepper,
     scene: &Scene,
@@ -79,8 +84,7 @@ pub async fn fit_frames_with(
         tolerance,
         ..
     } = *trial;
-    let config = &InnerConfig {
-        lookahead: lookahead.unwrap_or(config.lookahead),
+    let config = InnerConfig {
         tolerance: tolerance.unwrap_or(config.tolerance),
         ..config.clone()
     };
@@ -93,7 +97,7 @@ pub async fn fit_frames_with(
     let first_error = FrameScorer::shared(Arc::clone(observations))
         .fit_error(0, &start.positions)
         .unwrap_or(f64::INFINITY);
-    let mut fit = InnerFit {
+    let first = InnerFit {
         total_error: first_error,
         frame_errors: vec![first_error],
         driven: vec![rest],
@@ -103,13 +107,107 @@ pub async fn fit_frames_with(
         failure: None,
     };
     let workspace = Workspace::of(scene, &start.positions);
-    let mut state = StartState::new(start);
-    let mut first_step = config.initial_step;
+    let state = StartState::new(start);
+    let weights = match &trial.chains {
+        Some(chains) => chains.lookaheads.clone(),
+        None => vec![lookahead.unwrap_or(config.lookahead)],
+    };
+    let mut chains: Vec<Chain> = weights
+        .iter()
+        .map(|&w| Chain {
+            fit: first.clone(),
+            state: Arc::clone(&state),
+            first_step: config.initial_step,
+            config: InnerConfig {
+                lookahead: w,
+                ..config.clone()
+            },
+        })
+        .collect();
+    let (mut evaluations, mut rescues) = (0, 0);
+    let finish =
+        |chains: Vec<Chain>, evaluations: u64, rescues: usize, abandoned_at: Option<u32>| {
+            let best = best_chain(chains);
+            if let Some(c) = &trial.chains {
+                tracing::info!(
+                    lookaheads = ?c.lookaheads,
+                    kept = best.config.lookahead,
+                    rescues,
+                    "chains of one inner fit"
+                );
+            }
+            let mut fit = best.fit;
+            fit.evaluations = evaluations;
+            if abandoned_at.is_some() {
+                fit.abandoned_at = abandoned_at;
+            }
+            fit
+        };
     for frame in 1..frames {
         if cancel.load(Ordering::Relaxed) {
-            fit.abandoned_at = Some(frame);
-            return fit;
+            return finish(chains, evaluations, rescues, Some(frame));
         }
+        let context = ChainContext {
+            steps,
+            trial,
+            workspace: &workspace,
+            frame,
+        };
+        let advances = chains
+            .iter_mut()
+            .filter(|c| c.fit.failure.is_none())
+            .map(|c| c.advance(&context));
+        evaluations += futures::future::join_all(advances)
+            .await
+            .into_iter()
+            .sum::<u64>();
+        if let Some(relay) = &trial.chains {
+            rescues += rescue(&mut chains, frame, relay.lost_error);
+        }
+        if chains.iter().all(|c| c.fit.failure.is_some()) {
+            return finish(chains, evaluations, rescues, None);
+        }
+        let lowest = chains
+            .iter()
+            .map(|c| c.fit.total_error)
+            .fold(f64::INFINITY, f64::min);
+        if abandon_above.is_some_and(|bound| lowest > bound) && frame + 1 < frames {
+            return finish(chains, evaluations, rescues, Some(frame));
+        }
+    }
+    finish(chains, evaluations, rescues, None)
+}
+
+/// One frame-by-frame fit in progress: what it found so far, the state it stands in and its
+/// settings (its own look-ahead weight).
+#[derive(Clone)]
+struct Chain {
+    fit: InnerFit,
+    state: Arc<StartState>,
+    first_step: f64,
+    config: InnerConfig,
+}
+
+/// What every chain of one fit shares for one frame.
+struct ChainContext<'a, S> {
+    steps: &'a S,
+    trial: &'a Trial,
+    workspace: &'a Workspace<'a>,
+    frame: u32,
+}
+
+impl Chain {
+    /// Fits `context.frame` and steps to it, or sets `fit.failure`; returns the simulations
+    /// run.
+    async fn advance<S: FrameStepper>(&mut self, context: &ChainContext<'_, S>) -> u64 {
+        let ChainContext {
+            steps,
+            trial,
+            workspace,
+            frame,
+        } = *context;
+        let config = &self.config;
+        let fit = &mut self.fit;
         let last = &fit.driven[fit.driven.len() - 1];
         let inside: Vec<bool> = last.iter().map(|p| workspace.contains(p)).collect();
         let guided = trial
@@ -124,34 +222,36 @@ pub async fn fit_frames_with(
         if !workspace.keeps(&inside, &predicted) {
             predicted.clone_from(last);
         }
-        let lookahead = frame + 1 < frames;
         let outcome = fit_one_frame(
             steps,
             frame,
-            &state,
+            &self.state,
             &predicted,
             &fit.driven,
             FrameContext {
-                lookahead,
-                workspace: &workspace,
+                lookahead: frame + 1 < trial.frames,
+                workspace,
                 inside: &inside,
                 first_step: if guided.is_some() {
                     config.guided_step
                 } else {
-                    first_step
+                    self.first_step
                 },
             },
             config,
         )
         .await;
-        fit.evaluations += outcome.evaluations;
-        let Some((mut targets, _search_value)) = outcome.best else {
-            fit.failure = Some(format!("frame {frame}: {}", outcome.reason));
+        let mut evaluations = outcome.evaluations;
+        let fail = |fit: &mut InnerFit, reason: String| {
+            fit.failure = Some(format!("frame {frame}: {reason}"));
             fit.total_error = f64::INFINITY;
-            return fit;
+        };
+        let Some((mut targets, _search_value)) = outcome.best else {
+            fail(fit, outcome.reason);
+            return evaluations;
         };
         if config.adaptive_step {
-            first_step = next_first_step(&predicted, &targets, config);
+            self.first_step = next_first_step(&predicted, &targets, config);
         }
         if outcome.blind {
             // No trial changed what the cameras see (the simulated cloth is out of their
@@ -165,7 +265,7 @@ pub async fn fit_frames_with(
         let rerun = steps
             .step(FrameStep {
                 frame,
-                start: Arc::clone(&state),
+                start: Arc::clone(&self.state),
                 targets: targets.clone(),
                 lookahead: None,
                 lookahead_bound: None,
@@ -176,29 +276,96 @@ pub async fn fit_frames_with(
             Ok(v) => match v.reached {
                 Some(reached) => (v.error, reached),
                 None => {
-                    fit.failure = Some(format!("frame {frame}: the step sent no state back"));
-                    fit.total_error = f64::INFINITY;
-                    return fit;
+                    fail(fit, "the step sent no state back".to_string());
+                    return evaluations;
                 }
             },
             Err(e) => {
-                fit.failure = Some(format!("frame {frame}: {e}"));
-                fit.total_error = f64::INFINITY;
-                return fit;
+                fail(fit, e);
+                return evaluations;
             }
         };
-        fit.evaluations += 1;
+        evaluations += 1;
         fit.positions.push(reached.positions.clone());
-        state = StartState::new(reached);
+        self.state = StartState::new(reached);
         fit.total_error += error;
         fit.frame_errors.push(error);
         fit.driven.push(targets);
-        if abandon_above.is_some_and(|bound| fit.total_error > bound) && frame + 1 < frames {
-            fit.abandoned_at = Some(frame);
-            return fit;
-        }
+        evaluations
     }
-    fit
+
+    /// Whether it has fitted `frame` within `lost_error`.
+    fn follows(&self, frame: u32, lost_error: f64) -> bool {
+        self.fit.failure.is_none()
+            && self
+                .fit
+                .frame_errors
+                .get(frame as usize)
+                .is_some_and(|&e| e <= lost_error)
+    }
+}
+
+/// After `frame`, every chain that did not follow the cloth through it (or failed) goes on
+/// from the one with the lowest total error among those that did, keeping its own settings.
+/// None follows: each goes on as it is. Returns how many went on from another.
+fn rescue(chains: &mut [Chain], frame: u32, lost_error: f64) -> usize {
+    let Some(donor) = (0..chains.len())
+        .filter(|&k| chains[k].follows(frame, lost_error))
+        .min_by(|&a, &b| {
+            chains[a]
+                .fit
+                .total_error
+                .total_cmp(&chains[b].fit.total_error)
+        })
+    else {
+        return 0;
+    };
+    let mut rescued = 0;
+    for k in 0..chains.len() {
+        if chains[k].follows(frame, lost_error) {
+            continue;
+        }
+        tracing::debug!(
+            frame,
+            lost = chains[k].config.lookahead,
+            from = chains[donor].config.lookahead,
+            "a chain that lost the cloth goes on from one that follows it"
+        );
+        let Chain {
+            fit,
+            state,
+            first_step,
+            ..
+        } = chains[donor].clone();
+        chains[k] = Chain {
+            fit,
+            state,
+            first_step,
+            config: chains[k].config.clone(),
+        };
+        rescued += 1;
+    }
+    rescued
+}
+
+/// The chain with the lowest total error, failed ones last (the first of equals).
+fn best_chain(chains: Vec<Chain>) -> Chain {
+    let key = |c: &Chain| {
+        if c.fit.failure.is_some() {
+            f64::INFINITY
+        } else {
+            c.fit.total_error
+        }
+    };
+    let mut chains = chains.into_iter();
+    let first = chains.next().expect("a fit has at least one chain");
+    chains.fold(first, |best, c| {
+        if key(&c) < key(&best) || (key(&best).is_nan() && !key(&c).is_nan()) {
+            c
+        } else {
+            best
+        }
+    })
 }
 
 /// The cloth positions of every frame when `driven` moves the driven points from `pose`: the
@@ -510,7 +677,7 @@ fn to_points(x: &[f64]) -> Vec<Vec3> {
 mod tests {
     use clothfit_cloth::scene::SceneData;
 
-    use super::super::StepValue;
+    use super::super::{Chains, StepValue};
     use super::*;
 
     /// The corner moves 1 cm a frame and the cameras see it up to frame `BLIND_FROM`; after
@@ -774,6 +941,98 @@ mod tests {
         for w in [0.0, 2.0] {
             assert_eq!(fit(&weighted(w), &settings(0.5)), fit(&plain, &settings(w)));
         }
+    }
+
+    /// Chains of one weight are the fit with that weight (twice the simulations for two);
+    /// chains that never lose the cloth, or never follow it, go their own ways and the
+    /// better one is kept, with the simulations of both.
+    #[test]
+    fn chains_that_rescue_none_are_their_separate_fits() {
+        let frames = 20;
+        let data = super::super::small_lift_corner(frames);
+        let config = InnerConfig::default();
+        let trial = |lookahead: Option<f64>, chains: Option<Chains>| Trial {
+            lookahead,
+            chains,
+            ..Trial::new(data.scene.fabric, Pose::default(), frames)
+        };
+        let chained = |lookaheads: &[f64], lost_error| {
+            let chains = Chains {
+                lookaheads: lookaheads.to_vec(),
+                lost_error,
+            };
+            fit_trial(&Follow(swing), &data, &trial(None, Some(chains)), &config)
+        };
+        let alone = |w| fit_trial(&Follow(swing), &data, &trial(Some(w), None), &config);
+        let (soft, hard) = (alone(0.0), alone(2.0));
+        assert_ne!(soft.driven, hard.driven);
+        assert_eq!(chained(&[2.0], 1e9), hard);
+        let twice = chained(&[2.0, 2.0], 1e9);
+        assert_eq!(twice.driven, hard.driven);
+        assert_eq!(twice.evaluations, 2 * hard.evaluations);
+        let better = if soft.total_error < hard.total_error {
+            &soft
+        } else {
+            &hard
+        };
+        // Every frame's error is above 0 (the swing is never met exactly) and below 1e9.
+        for lost_error in [1e9, 0.0] {
+            let both = chained(&[0.0, 2.0], lost_error);
+            assert_eq!(both.driven, better.driven, "lost error {lost_error}");
+            assert_eq!(both.evaluations, soft.evaluations + hard.evaluations);
+        }
+    }
+
+    /// A chain that lost the frame, or failed, takes the fit of the best chain that followed
+    /// it and keeps its own weight; one that followed keeps its own fit.
+    #[test]
+    fn a_lost_chain_goes_on_from_the_best_that_follows() {
+        let chain = |lookahead: f64, errors: &[f64], failure: Option<&str>| Chain {
+            fit: InnerFit {
+                total_error: errors.iter().sum(),
+                frame_errors: errors.to_vec(),
+                driven: vec![vec![Vec3::repeat(lookahead)]; errors.len()],
+                positions: Vec::new(),
+                evaluations: 0,
+                abandoned_at: None,
+                failure: failure.map(String::from),
+            },
+            state: StartState::new(ClothState::at_rest(Vec::new())),
+            first_step: lookahead,
+            config: InnerConfig {
+                lookahead,
+                ..InnerConfig::default()
+            },
+        };
+        let mut chains = vec![
+            chain(0.5, &[0.0, 0.2, 0.06], None),
+            chain(1.0, &[0.0, 0.01, 0.04], None),
+            chain(2.0, &[0.0, 0.001, 0.03], None),
+            chain(3.0, &[0.0, 0.001], Some("frame 2: diverged")),
+        ];
+        assert_eq!(rescue(&mut chains, 2, 0.05), 2);
+        let fits: Vec<(f64, f64, f64)> = chains
+            .iter()
+            .map(|c| (c.config.lookahead, c.fit.driven[0][0].x, c.first_step))
+            .collect();
+        // Chain 2 has the lowest total of those that followed frame 2.
+        assert_eq!(
+            fits,
+            [
+                (0.5, 2.0, 2.0),
+                (1.0, 1.0, 1.0),
+                (2.0, 2.0, 2.0),
+                (3.0, 2.0, 2.0)
+            ]
+        );
+        assert!(chains.iter().all(|c| c.fit.failure.is_none()));
+        // No chain followed frame 2: each goes on as it was.
+        let mut lost = vec![
+            chain(0.5, &[0.0, 0.1, 0.2], None),
+            chain(1.0, &[0.0, 0.1, 0.3], None),
+        ];
+        assert_eq!(rescue(&mut lost, 2, 0.05), 0);
+        assert_eq!(lost[1].fit.driven[0][0].x, 1.0);
     }
 
     #[test]

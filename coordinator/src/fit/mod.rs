@@ -13,7 +13,7 @@ pub use fit_config::{Continuation, FitConfig, InnerConfig};
 pub use frame_step::{run_step, FrameStep, FrameStepper, LocalSteps, StartState, StepValue};
 pub use inner_fit::{fit_frames, fit_frames_with, replay, InnerFit};
 pub use pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
-pub use trial::{simulated_scene, Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
+pub use trial::{simulated_scene, Chains, Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
 pub use two_layer::{fabric_at, fit, fit_local, FitError, FitOutcome};
 
 /// A small rendered lift-corner scene (4×4 particles, 64×48 images) for the fit's unit tests.

@@ -34,6 +34,18 @@ pub struct Trial {
     /// Simulate the scene's cloth with at most this many particles along a side
     /// ([`Scene::coarsened`]); `None`, or a grid no larger already: the scene's own grid.
     pub coarse: Option<u32>,
+    /// Run one fit per look-ahead weight beside each other, each lost one going on from one
+    /// that follows the cloth (see [`super::fit_frames_with`]); `None`: one fit, with
+    /// `lookahead`.
+    pub chains: Option<Chains>,
+}
+
+/// The fits of one trial run beside each other, one per look-ahead weight.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Chains {
+    pub lookaheads: Vec<f64>,
+    /// A frame error above this is a frame the fit lost.
+    pub lost_error: f64,
 }
 
 /// Driven positions per frame, `guide[frame][point]`.
@@ -51,6 +63,7 @@ impl Trial {
             lookahead: None,
             tolerance: None,
             coarse: None,
+            chains: None,
         }
     }
 

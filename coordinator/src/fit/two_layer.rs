@@ -15,7 +15,7 @@ use crate::apps::{
 use super::fit_config::followed_frames;
 use super::inner_fit::{replay, InnerFit};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
-use super::trial::{Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
+use super::trial::{Chains, Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::FitConfig;
 use tracing::info;
 
@@ -381,23 +381,38 @@ async fn best_lookahead(
         .as_ref()
         .filter(|(_, o)| o.failure.is_none() && o.abandoned_at.is_none())
         .map(|(_, o)| o.total_error);
-    let runs = weights
-        .iter()
-        .filter(|&&w| known.as_ref().is_none_or(|(k, _)| *k != w))
-        .map(|&w| {
+    let weights: Vec<f64> = weights
+        .into_iter()
+        .filter(|&w| known.as_ref().is_none_or(|(k, _)| *k != w))
+        .collect();
+    // Each fit with its weight; `None` for chains, whose inner fit logs the weight it kept.
+    let ran: Vec<(Option<f64>, TrialOutcome)> = if config.rescue && !weights.is_empty() {
+        let trial = Trial {
+            chains: Some(Chains {
+                lookaheads: weights.clone(),
+                lost_error: config.lost_error(),
+            }),
+            abandon_above: bound,
+            ..trial
+        };
+        vec![(None, runner.run(trial).await)]
+    } else {
+        let runs = weights.iter().map(|&w| {
             let trial = Trial {
                 lookahead: Some(w),
                 abandon_above: bound,
                 ..trial.clone()
             };
-            async move { (w, runner.run(trial).await) }
+            async move { (Some(w), runner.run(trial).await) }
         });
-    let ran = futures::future::join_all(runs).await;
+        futures::future::join_all(runs).await
+    };
     let evaluations = ran.iter().map(|(_, o)| o.evaluations).sum();
-    let fits: Vec<(f64, TrialOutcome)> = known.into_iter().chain(ran).collect();
+    let known = known.map(|(w, o)| (Some(w), o));
+    let fits: Vec<(Option<f64>, TrialOutcome)> = known.into_iter().chain(ran).collect();
     for (w, o) in &fits {
         info!(
-            lookahead = w,
+            lookahead = ?w,
             total_error = o.total_error,
             "inner fit over every frame"
         );
@@ -407,7 +422,7 @@ async fn best_lookahead(
         .min_by(|a, b| ranked(&a.1, &b.1))
         .expect("at least one look-ahead weight");
     info!(
-        lookahead = weight,
+        lookahead = ?weight,
         "kept the inner fit with the lowest error"
     );
     (best, evaluations)
@@ -847,6 +862,40 @@ mod tests {
             // Every trial's simulations are counted.
             let simulated: u64 = trials.iter().map(|(_, o)| o.evaluations).sum();
             assert_eq!(outcome.inner_evaluations, simulated);
+        }
+    }
+
+    /// With rescue, the fits over every frame are one trial of all the frames that runs the
+    /// weights as chains (but the search's own, where its stage's fit stands in for it);
+    /// every other trial is a single fit, and after the last stage the chains' fit is the
+    /// result.
+    #[test]
+    fn rescue_runs_the_fits_over_every_frame_as_chains_of_one_trial() {
+        for continuation in [None, Some(Continuation::default())] {
+            let one_stage = continuation.is_none();
+            let (outcome, trials) = recorded_fit(FitConfig {
+                continuation,
+                rescue: true,
+                ..FitConfig::default()
+            });
+            let chained: Vec<_> = trials.iter().filter(|(t, _)| t.chains.is_some()).collect();
+            let (last, last_outcome) = trials.last().expect("trials ran");
+            let chains = last.chains.as_ref().expect("the last trial is chained");
+            // A stage over every frame has its search's fit at weight 0.5 already.
+            let weights: &[f64] = if one_stage {
+                &[1.0, 2.0, 3.0]
+            } else {
+                &[0.5, 1.0, 2.0, 3.0]
+            };
+            assert_eq!(chains.lookaheads, weights);
+            assert_eq!(chains.lost_error, FitConfig::default().lost_error());
+            assert!(chained.iter().all(|(t, _)| t.lookahead.is_none()));
+            assert!(trials
+                .iter()
+                .all(|(t, _)| t.chains.is_none() || t.frames == FRAMES));
+            if !one_stage {
+                assert_eq!(outcome.best.frame_errors, last_outcome.frame_errors);
+            }
         }
     }
 

@@ -539,6 +539,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
         config.inner.tolerance = t;
     }
     config.search_tolerance = o.search_frame_tolerance;
+    if let Some(r) = o.rescue {
+        config.rescue = r;
+    }
     if let Some(c) = o.cache {
         (config.outer.cache, config.inner.cache) = (c, c);
     }
@@ -693,6 +696,21 @@ mod tests {
         for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
             assert!(ok(bad).is_err(), "{bad}");
         }
+    }
+
+    #[test]
+    fn rescue_is_off_unless_asked_for() {
+        let rescue = |r| {
+            fit_config(&pb::JobOptions {
+                rescue: r,
+                ..Default::default()
+            })
+            .rescue
+        };
+        assert_eq!(
+            [rescue(None), rescue(Some(false)), rescue(Some(true))],
+            [false, false, true]
+        );
     }
 
     #[test]

@@ -8,7 +8,9 @@ use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::scene::Scene;
 use clothfit_proto::{self as pb, content_id, finite, frames_of, required, ConversionError};
 
-use crate::fit::{simulated_scene, FrameStep, Guide, InnerConfig, StepValue, Trial, TrialOutcome};
+use crate::fit::{
+    simulated_scene, Chains, FrameStep, Guide, InnerConfig, StepValue, Trial, TrialOutcome,
+};
 
 pub fn inner_settings(c: &InnerConfig) -> pb::InnerSettings {
     pb::InnerSettings {
@@ -93,7 +95,35 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
         lookahead: t.lookahead,
         coarse: t.coarse,
         tolerance: t.tolerance,
+        chains: t.chains.as_ref().map(|c| pb::Chains {
+            lookaheads: c.lookaheads.clone(),
+            lost_error: c.lost_error,
+        }),
     }
+}
+
+/// A candidate's `chains`: at least one weight, each finite and ≥ 0, and a finite lost
+/// error above 0.
+fn chains(c: &pb::Candidate) -> Result<Option<Chains>, ConversionError> {
+    let Some(chains) = &c.chains else {
+        return Ok(None);
+    };
+    if chains.lookaheads.is_empty() {
+        return Err(ConversionError::new(
+            "chains.lookaheads",
+            "must list at least one weight",
+        ));
+    }
+    let lookaheads = chains
+        .lookaheads
+        .iter()
+        .enumerate()
+        .map(|(i, &w)| non_negative(w, &format!("chains.lookaheads[{i}]")))
+        .collect::<Result<_, _>>()?;
+    Ok(Some(Chains {
+        lookaheads,
+        lost_error: positive(chains.lost_error, "chains.lost_error")?,
+    }))
 }
 
 /// A candidate's `coarse`, at least 2 when set.
@@ -137,6 +167,7 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         lookahead,
         tolerance,
         coarse: coarse(c)?,
+        chains: chains(c)?,
     })
 }
 
@@ -299,6 +330,12 @@ pub fn trial_key(t: &Trial) -> String {
     if let Some(tolerance) = t.tolerance {
         key.push_str(&format!("-t{:016x}", tolerance.to_bits()));
     }
+    if let Some(chains) = &t.chains {
+        for w in &chains.lookaheads {
+            key.push_str(&format!("-r{:016x}", w.to_bits()));
+        }
+        key.push_str(&format!("-l{:016x}", chains.lost_error.to_bits()));
+    }
     key
 }
 
@@ -324,6 +361,7 @@ pub fn step_candidate(
         lookahead: None,
         coarse,
         tolerance: None,
+        chains: None,
         step: Some(pb::FrameStep {
             frame: step.frame,
             state_id,
@@ -577,6 +615,46 @@ mod tests {
             };
             let e = trial(&c, &scene).expect_err("rejected");
             assert!(e.to_string().contains("tolerance"), "{bad}: {e}");
+        }
+    }
+
+    /// A trial's chains cross the wire, key its results apart (weights and order included),
+    /// and are rejected without a weight, with a negative or non-finite weight, or with a
+    /// lost error that is not finite and above 0.
+    #[test]
+    fn a_trials_chains_round_trip_and_are_checked() {
+        let scene = crate::fit::small_lift_corner(5).scene;
+        let plain = Trial::new(scene.fabric, Default::default(), 5);
+        let chained = |lookaheads: &[f64]| Trial {
+            chains: Some(Chains {
+                lookaheads: lookaheads.to_vec(),
+                lost_error: 0.05,
+            }),
+            ..plain.clone()
+        };
+        let (forward, backward) = (chained(&[0.5, 2.0]), chained(&[2.0, 0.5]));
+        for t in [&plain, &forward] {
+            assert_eq!(trial(&candidate(1, t), &scene).expect("valid"), *t);
+        }
+        assert_ne!(trial_key(&plain), trial_key(&forward));
+        assert_ne!(trial_key(&forward), trial_key(&backward));
+        let with = |lookaheads: Vec<f64>, lost_error| pb::Candidate {
+            chains: Some(pb::Chains {
+                lookaheads,
+                lost_error,
+            }),
+            ..candidate(1, &plain)
+        };
+        let bad = [
+            (with(vec![], 0.05), "chains.lookaheads"),
+            (with(vec![0.5, -1.0], 0.05), "chains.lookaheads[1]"),
+            (with(vec![f64::NAN], 0.05), "chains.lookaheads[0]"),
+            (with(vec![0.5], 0.0), "chains.lost_error"),
+            (with(vec![0.5], f64::INFINITY), "chains.lost_error"),
+        ];
+        for (c, field) in bad {
+            let e = trial(&c, &scene).expect_err("rejected");
+            assert!(e.to_string().contains(field), "{field}: {e}");
         }
     }
 }
