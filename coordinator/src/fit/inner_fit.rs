@@ -161,8 +161,8 @@ pub async fn fit_frames_with(
             .await
             .into_iter()
             .sum::<u64>();
-        if let Some(relay) = &trial.chains {
-            rescues += rescue(&mut chains, frame, relay.lost_error);
+        if let Some(chained) = &trial.chains {
+            rescues += rescue(&mut chains, frame, chained.lost_error);
         }
         if chains.iter().all(|c| c.fit.failure.is_some()) {
             return finish(chains, evaluations, rescues, None);
@@ -180,7 +180,6 @@ pub async fn fit_frames_with(
 
 /// One frame-by-frame fit in progress: what it found so far, the state it stands in and its
 /// settings (its own look-ahead weight).
-#[derive(Clone)]
 struct Chain {
     fit: InnerFit,
     state: Arc<StartState>,
@@ -331,41 +330,27 @@ fn rescue(chains: &mut [Chain], frame: u32, lost_error: f64) -> usize {
             from = chains[donor].config.lookahead,
             "a chain that lost the cloth goes on from one that follows it"
         );
-        let Chain {
-            fit,
-            state,
-            first_step,
-            ..
-        } = chains[donor].clone();
-        chains[k] = Chain {
-            fit,
-            state,
-            first_step,
-            config: chains[k].config.clone(),
-        };
+        let from = &chains[donor];
+        let (fit, state, first_step) = (from.fit.clone(), Arc::clone(&from.state), from.first_step);
+        let chain = &mut chains[k];
+        (chain.fit, chain.state, chain.first_step) = (fit, state, first_step);
         rescued += 1;
     }
     rescued
 }
 
-/// The chain with the lowest total error, failed ones last (the first of equals).
+/// The chain with the lowest total error, failed ones last (the first of equals), ranked as
+/// `two_layer` ranks whole fits: a failed or NaN total counts as infinite.
 fn best_chain(chains: Vec<Chain>) -> Chain {
-    let key = |c: &Chain| {
-        if c.fit.failure.is_some() {
-            f64::INFINITY
-        } else {
-            c.fit.total_error
-        }
+    let key = |c: &Chain| match c.fit.failure {
+        Some(_) => f64::INFINITY,
+        None if c.fit.total_error.is_nan() => f64::INFINITY,
+        None => c.fit.total_error,
     };
-    let mut chains = chains.into_iter();
-    let first = chains.next().expect("a fit has at least one chain");
-    chains.fold(first, |best, c| {
-        if key(&c) < key(&best) || (key(&best).is_nan() && !key(&c).is_nan()) {
-            c
-        } else {
-            best
-        }
-    })
+    chains
+        .into_iter()
+        .min_by(|a, b| key(a).total_cmp(&key(b)))
+        .expect("a fit has at least one chain")
 }
 
 /// The cloth positions of every frame when `driven` moves the driven points from `pose`: the
