@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use clothfit_cloth::dynamics::SimParams;
 use clothfit_coordinator::cli::CoordinatorArgs;
 use clothfit_proto::health::HealthArgs;
 use clothfit_proto::security_args::ClientSecurityArgs;
@@ -225,6 +226,10 @@ pub struct BenchSensitivityArgs {
     /// Standard deviations of the corner's noise, mm.
     #[arg(long, value_delimiter = ',', default_values_t = [1.0, 2.0, 5.0])]
     pub noise_mm: Vec<f64>,
+    /// Conjugate-gradient tolerances to measure (`[simulation] cg_tolerance`).
+    #[arg(long, value_delimiter = ',', default_values_t = [SimParams::default().cg_tolerance],
+          value_parser = parse_cg_tolerance)]
+    pub cg_tolerances: Vec<f64>,
     /// Noise draws per setting.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub seeds: u32,
@@ -306,7 +311,8 @@ pub struct BenchFitArgs {
     #[arg(long)]
     pub csv: Option<PathBuf>,
     /// Instead of the savings, sweep the knobs that trade time for accuracy: fit the scene
-    /// (made at --resolution with 4 substeps) at each of --resolutions × --substeps.
+    /// (made at --resolution with 4 substeps) at each of --resolutions × --substeps ×
+    /// --cg-tolerances × --frame-tolerances-mm.
     #[arg(long)]
     pub sweep: bool,
     /// Simulation grids the sweep fits with (particles per side).
@@ -318,6 +324,10 @@ pub struct BenchFitArgs {
     /// Step tolerances of the frame searches the sweep fits with, mm.
     #[arg(long, value_delimiter = ',', default_values_t = [2.0], value_parser = parse_tolerance_mm)]
     pub frame_tolerances_mm: Vec<f64>,
+    /// Conjugate-gradient tolerances the sweep fits with (`[simulation] cg_tolerance`).
+    #[arg(long, value_delimiter = ',', default_values_t = [SimParams::default().cg_tolerance],
+          value_parser = parse_cg_tolerance)]
+    pub cg_tolerances: Vec<f64>,
     /// With --sweep: also plot wall time against validation IoU here (PNG).
     #[arg(long)]
     pub plot: Option<PathBuf>,
@@ -475,6 +485,16 @@ fn parse_tolerance_mm(text: &str) -> Result<f64, String> {
         Ok(t)
     } else {
         Err(format!("{text}: must be finite and > 0"))
+    }
+}
+
+/// Parses a conjugate-gradient tolerance: a relative residual in (0, 1).
+fn parse_cg_tolerance(text: &str) -> Result<f64, String> {
+    let t: f64 = text.parse().map_err(|e| format!("{text:?}: {e}"))?;
+    if t.is_finite() && t > 0.0 && t < 1.0 {
+        Ok(t)
+    } else {
+        Err(format!("{text}: must be a relative residual in (0, 1)"))
     }
 }
 
@@ -636,6 +656,27 @@ mod tests {
             assert!(parse(&sweep).is_err(), "{bad}");
             let fit = ["fit", "s", "--out", "o", "--frame-tolerance-mm", bad];
             assert!(parse(&fit).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn solver_tolerances_default_to_the_scenes_and_must_be_relative_residuals() {
+        let Command::Bench(BenchCommand::Fit(b)) =
+            parse(&["bench", "fit", "--sweep"]).unwrap().command
+        else {
+            panic!("not bench fit")
+        };
+        assert_eq!(b.cg_tolerances, vec![SimParams::default().cg_tolerance]);
+        let given = ["bench", "sensitivity", "--cg-tolerances", "1e-5,1e-4"];
+        let Command::Bench(BenchCommand::Sensitivity(s)) = parse(&given).unwrap().command else {
+            panic!("not bench sensitivity")
+        };
+        assert_eq!(s.cg_tolerances, vec![1e-5, 1e-4]);
+        for bad in ["0", "1", "-1e-5", "nan", "inf"] {
+            for command in ["fit", "sensitivity"] {
+                let args = ["bench", command, "--cg-tolerances", bad];
+                assert!(parse(&args).is_err(), "{command} {bad}");
+            }
         }
     }
 

@@ -362,8 +362,8 @@ pub(crate) fn measure(data: &SceneData, outcome: &FitOutcome, truth: &Truth) -> 
 }
 
 /// `--sweep`: the scene made once at the requested resolution with the preset's substeps, then
-/// fitted with every combination of simulation grid, substeps and frame-search tolerance, so a
-/// user can pick an operating point.
+/// fitted with every combination of simulation grid, substeps, linear-solver tolerance and
+/// frame-search tolerance, so a user can pick an operating point.
 fn run_sweep(args: &BenchFitArgs) -> Result<()> {
     let setup = Setup::new(args)?;
     let (truth, grid) = (setup.truth(), &setup.synth.scene.grid);
@@ -379,9 +379,10 @@ fn run_sweep(args: &BenchFitArgs) -> Result<()> {
         n = args.resolution
     );
     println!(
-        "{:>6} {:>9} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "{:>6} {:>9} {:>7} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
         "grid",
         "substeps",
+        "CG tol",
         "tol mm",
         "wall s",
         "stretch%",
@@ -390,57 +391,65 @@ fn run_sweep(args: &BenchFitArgs) -> Result<()> {
         "IoU avg",
         "IoU min"
     );
-    let mut csv = vec!["resolution,substeps,wall_s,outer_evaluations,inner_evaluations,stretch_error_pct,bend_error_pct,driven_mm,vertex_mm,validation_iou_mean,validation_iou_min,frame_tolerance_mm".to_string()];
+    let mut csv = vec!["resolution,substeps,wall_s,outer_evaluations,inner_evaluations,stretch_error_pct,bend_error_pct,driven_mm,vertex_mm,validation_iou_mean,validation_iou_min,frame_tolerance_mm,cg_tolerance".to_string()];
     let (mut iou, mut vertex) = (Vec::new(), Vec::new());
     for &substeps in &args.substeps {
-        for &tolerance_mm in &args.frame_tolerances_mm {
-            let mut config = setup.config.clone();
-            config.inner.tolerance = tolerance_mm * 1e-3;
-            let (mut iou_points, mut vertex_points) = (Vec::new(), Vec::new());
-            for &n in &args.resolutions {
-                // Setup already applied --estimate-pose to the scene.
-                let mut data = setup.data.clone();
-                data.scene.grid = ClothGrid::new(n.max(2), n.max(2), grid.width, grid.height);
-                data.scene.sim.substeps = Substeps::Fixed(substeps.max(1));
-                let outcome = fit_local(&data, &config, |_| {}, Arc::new(AtomicBool::new(false)))
-                    .with_context(|| {
-                    format!("fit at {n}×{n}, {substeps} substeps, {tolerance_mm} mm")
-                })?;
-                let m = measure(&data, &outcome, &truth)?;
-                let wall = outcome.wall.as_secs_f64();
-                println!(
-                    "{:>6} {:>9} {:>7} {:>8.1} {:>+8.1} {:>+8.1} {:>8.1} {:>8.4} {:>8.4}",
-                    format!("{n}×{n}"),
-                    substeps,
-                    tolerance_mm,
-                    wall,
-                    m.stretch_pct,
-                    m.bend_pct,
-                    m.vertex_mm,
-                    m.iou_mean,
-                    m.iou_min
+        for &cg_tolerance in &args.cg_tolerances {
+            for &tolerance_mm in &args.frame_tolerances_mm {
+                let mut config = setup.config.clone();
+                config.inner.tolerance = tolerance_mm * 1e-3;
+                let (mut iou_points, mut vertex_points) = (Vec::new(), Vec::new());
+                for &n in &args.resolutions {
+                    // Setup already applied --estimate-pose to the scene.
+                    let mut data = setup.data.clone();
+                    data.scene.grid = ClothGrid::new(n.max(2), n.max(2), grid.width, grid.height);
+                    data.scene.sim.substeps = Substeps::Fixed(substeps.max(1));
+                    data.scene.sim.cg_tolerance = cg_tolerance;
+                    let outcome =
+                        fit_local(&data, &config, |_| {}, Arc::new(AtomicBool::new(false)))
+                            .with_context(|| {
+                                format!(
+                                    "fit at {n}×{n}, {substeps} substeps, CG tolerance \
+                                     {cg_tolerance:e}, {tolerance_mm} mm"
+                                )
+                            })?;
+                    let m = measure(&data, &outcome, &truth)?;
+                    let wall = outcome.wall.as_secs_f64();
+                    println!(
+                        "{:>6} {:>9} {:>7.0e} {:>7} {:>8.1} {:>+8.1} {:>+8.1} {:>8.1} {:>8.4} {:>8.4}",
+                        format!("{n}×{n}"),
+                        substeps,
+                        cg_tolerance,
+                        tolerance_mm,
+                        wall,
+                        m.stretch_pct,
+                        m.bend_pct,
+                        m.vertex_mm,
+                        m.iou_mean,
+                        m.iou_min
+                    );
+                    csv.push(format!(
+                        "{n},{substeps},{wall:.3},{},{},{},{tolerance_mm},{cg_tolerance:e}",
+                        outcome.outer_evaluations,
+                        outcome.inner_evaluations,
+                        m.csv_fields()
+                    ));
+                    iou_points.push((wall, m.iou_mean));
+                    vertex_points.push((wall, m.vertex_mm));
+                }
+                let name = format!(
+                    "{substeps} substeps, CG {cg_tolerance:e}, {tolerance_mm} mm (grids {:?})",
+                    args.resolutions
                 );
-                csv.push(format!(
-                    "{n},{substeps},{wall:.3},{},{},{},{tolerance_mm}",
-                    outcome.outer_evaluations,
-                    outcome.inner_evaluations,
-                    m.csv_fields()
-                ));
-                iou_points.push((wall, m.iou_mean));
-                vertex_points.push((wall, m.vertex_mm));
+                iou.push(Series {
+                    name: name.clone(),
+                    points: iou_points,
+                });
+                vertex.push(Series {
+                    name,
+                    points: vertex_points,
+                });
             }
-            let name = format!(
-                "{substeps} substeps, {tolerance_mm} mm (grids {:?})",
-                args.resolutions
-            );
-            iou.push(Series {
-                name: name.clone(),
-                points: iou_points,
-            });
-            vertex.push(Series {
-                name,
-                points: vertex_points,
-            });
         }
     }
     write_csv(args.csv.as_deref(), &csv)?;
