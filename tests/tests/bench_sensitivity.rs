@@ -1,5 +1,6 @@
 //! `clothfit bench sensitivity` on a small scene: unperturbed runs repeat the reference exactly,
-//! perturbed ones stray from it, and every run is in the CSV.
+//! perturbed ones stray from it, a looser solver tolerance takes fewer iterations, and every
+//! run is in the CSV.
 
 use clothfit_tests::clothfit;
 
@@ -20,6 +21,8 @@ fn the_sensitivity_table_measures_each_substep_noise_and_seed() {
         "0,5",
         "--seeds",
         "2",
+        "--cg-tolerances",
+        "1e-5,1e-2",
         "--csv",
         csv.to_str().unwrap(),
     ])
@@ -31,8 +34,20 @@ fn the_sensitivity_table_measures_each_substep_noise_and_seed() {
         .skip(1)
         .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
         .collect();
-    assert_eq!(rows.len(), 2 * 2 * 2, "{text}");
+    assert_eq!(rows.len(), 2 * 2 * 2 * 2, "{text}");
     for row in &rows {
+        let (tolerance, exact_mm, cg_per_frame) = (row[5], row[6], row[7]);
+        assert!(exact_mm >= 0.0 && cg_per_frame > 0.0, "{row:?}");
+        // A looser tolerance stops the same solves sooner.
+        if tolerance == 1e-2 {
+            let tight = rows
+                .iter()
+                .find(|r| r[0] == row[0] && r[5] == 1e-5 && r[1] == row[1]);
+            assert!(
+                cg_per_frame < tight.unwrap()[7],
+                "{row:?} against {tight:?}"
+            );
+        }
         let (noise, mean_mm) = (row[1], row[3]);
         if noise == 0.0 {
             assert_eq!(mean_mm, 0.0, "an unperturbed run strayed: {row:?}");
@@ -49,6 +64,7 @@ fn bad_settings_are_refused_by_name() {
         ("--noise-mm", "-1"),
         ("--noise-mm", "nan"),
         ("--resolution", "1"),
+        ("--cg-tolerances", "0"),
     ] {
         let setting = format!("{flag}={value}");
         clothfit(&["bench", "sensitivity", &setting, "--frames", "3"])

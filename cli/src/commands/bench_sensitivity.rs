@@ -42,20 +42,27 @@ pub fn run(args: &BenchSensitivityArgs) -> Result<()> {
     println!(
         "lift-corner {n}×{n}, {} frames, true fabric; corner perturbed by Gaussian noise on \
          every frame, {} seeds; mean vertex distance to the unperturbed run over all frames \
-         (noise 0: the unperturbed run against one solved to {REFERENCE_TOLERANCE:e})",
+         (exact: the unperturbed run's from one solved to {REFERENCE_TOLERANCE:e})",
         args.frames,
         args.seeds,
         n = args.resolution
     );
     println!(
-        "{:>9} {:>7} {:>9} {:>10} {:>10} {:>10} {:>10} {:>9}  per seed, mm",
-        "substeps", "cg tol", "noise mm", "median mm", "max mm", "last mm", "CG/frame", "ms/frame"
+        "{:>9} {:>7} {:>9} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9}  per seed, mm",
+        "substeps",
+        "cg tol",
+        "noise mm",
+        "median mm",
+        "max mm",
+        "last mm",
+        "exact mm",
+        "CG/frame",
+        "ms/frame"
     );
-    // Columns after the first five are appended, so that readers of the older CSV go on
-    // working; seed 0 is the unperturbed run against the exact one.
+    // New columns are appended, so that readers of the older CSV go on working.
     let mut csv = vec![
         "substeps,noise_mm,seed,mean_vertex_mm,last_frame_vertex_mm,cg_tolerance,\
-         cg_iterations_per_frame,ms_per_frame"
+         exact_vertex_mm,cg_iterations_per_frame,ms_per_frame"
             .to_string(),
     ];
     for &substeps in &args.substeps {
@@ -65,12 +72,7 @@ pub fn run(args: &BenchSensitivityArgs) -> Result<()> {
         for &tolerance in &args.cg_tolerances {
             synth.scene.sim.cg_tolerance = tolerance;
             let reference = simulate(&synth.scene, &synth.fabric, &synth.driven)?;
-            let mut rows = vec![(
-                0.0,
-                0,
-                vec![distances(&grid, &reference, &exact)],
-                reference.work,
-            )];
+            let exact_mm = distances(&grid, &reference, &exact).mean_mm;
             for &noise_mm in &args.noise_mm {
                 let mut per_seed = Vec::new();
                 let mut work = Work::default();
@@ -80,25 +82,20 @@ pub fn run(args: &BenchSensitivityArgs) -> Result<()> {
                     per_seed.push(distances(&grid, &run, &reference));
                     work.add(&run.work);
                 }
-                rows.push((noise_mm, 1, per_seed, work));
-            }
-            for (noise_mm, first_seed, per_seed, work) in rows {
-                let means: Vec<f64> = per_seed.iter().map(|d| d.mean_mm).collect();
-                let last: Vec<f64> = per_seed.iter().map(|d| d.last_mm).collect();
                 let (cg_per_frame, ms_per_frame) = work.per_frame();
-                for (seed, d) in per_seed.iter().enumerate() {
+                for (seed, d) in (1..).zip(&per_seed) {
                     csv.push(format!(
-                        "{substeps},{noise_mm},{},{:.3},{:.3},{tolerance:e},{cg_per_frame:.1},\
-                         {ms_per_frame:.3}",
-                        seed + first_seed,
-                        d.mean_mm,
-                        d.last_mm
+                        "{substeps},{noise_mm},{seed},{:.3},{:.3},{tolerance:e},{exact_mm:.3},\
+                         {cg_per_frame:.1},{ms_per_frame:.3}",
+                        d.mean_mm, d.last_mm
                     ));
                 }
+                let means: Vec<f64> = per_seed.iter().map(|d| d.mean_mm).collect();
+                let last: Vec<f64> = per_seed.iter().map(|d| d.last_mm).collect();
                 let list: Vec<String> = means.iter().map(|d| format!("{d:.1}")).collect();
                 println!(
                     "{substeps:>9} {tolerance:>7.0e} {noise_mm:>9} {:>10.1} {:>10.1} {:>10.1} \
-                     {cg_per_frame:>10.1} {ms_per_frame:>9.2}  {}",
+                     {exact_mm:>10.1} {cg_per_frame:>10.1} {ms_per_frame:>9.2}  {}",
                     median(&means),
                     means.iter().copied().fold(0.0, f64::max),
                     median(&last),
