@@ -339,18 +339,22 @@ fn rescue(chains: &mut [Chain], frame: u32, lost_error: f64) -> usize {
     rescued
 }
 
-/// The chain with the lowest total error, failed ones last (the first of equals), ranked as
-/// `two_layer` ranks whole fits: a failed or NaN total counts as infinite.
+/// The chain with the lowest total error, failed ones last (the first of equals).
 fn best_chain(chains: Vec<Chain>) -> Chain {
-    let key = |c: &Chain| match c.fit.failure {
-        Some(_) => f64::INFINITY,
-        None if c.fit.total_error.is_nan() => f64::INFINITY,
-        None => c.fit.total_error,
-    };
+    let key = |c: &Chain| ranking_error(&c.fit.failure, c.fit.total_error);
     chains
         .into_iter()
         .min_by(|a, b| key(a).total_cmp(&key(b)))
         .expect("a fit has at least one chain")
+}
+
+/// A fit's total error as fits are ranked: a failed fit or a NaN total counts as infinite.
+pub(super) fn ranking_error(failure: &Option<String>, total_error: f64) -> f64 {
+    if failure.is_some() || total_error.is_nan() {
+        f64::INFINITY
+    } else {
+        total_error
+    }
 }
 
 /// The cloth positions of every frame when `driven` moves the driven points from `pose`: the

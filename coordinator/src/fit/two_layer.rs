@@ -13,7 +13,7 @@ use crate::apps::{
 };
 
 use super::fit_config::followed_frames;
-use super::inner_fit::{replay, InnerFit};
+use super::inner_fit::{ranking_error, replay, InnerFit};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 use super::trial::{Chains, Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::FitConfig;
@@ -431,13 +431,7 @@ async fn best_lookahead(
 /// Orders fits of the same frames, best first: by total error, a fit cut short (cancelled)
 /// after every complete one and a failed one last.
 fn ranked(a: &TrialOutcome, b: &TrialOutcome) -> std::cmp::Ordering {
-    let error = |o: &TrialOutcome| {
-        if o.failure.is_some() || o.total_error.is_nan() {
-            f64::INFINITY
-        } else {
-            o.total_error
-        }
-    };
+    let error = |o: &TrialOutcome| ranking_error(&o.failure, o.total_error);
     (a.abandoned_at.is_some().cmp(&b.abandoned_at.is_some())).then(error(a).total_cmp(&error(b)))
 }
 
