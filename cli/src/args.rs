@@ -149,6 +149,11 @@ pub struct SubmitArgs {
     /// frame let one that lost the cloth go on from the best that follows it.
     #[arg(long)]
     pub rescue: bool,
+    /// Rank fabrics and poses by the silhouettes alone: the outer search's trials run
+    /// without the scene's `[tracking]` pull, the fits over every frame that give the result
+    /// with it.
+    #[arg(long)]
+    pub untracked_search: bool,
 }
 
 #[derive(Debug, Args)]
@@ -467,6 +472,11 @@ pub struct FitArgs {
     /// frame let one that lost the cloth go on from the best that follows it.
     #[arg(long)]
     pub rescue: bool,
+    /// Rank fabrics and poses by the silhouettes alone: the outer search's trials run
+    /// without the scene's `[tracking]` pull, the fits over every frame that give the result
+    /// with it.
+    #[arg(long)]
+    pub untracked_search: bool,
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.

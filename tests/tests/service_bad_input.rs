@@ -109,6 +109,7 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             coarse: None,
             tolerance: None,
             chains: None,
+            untracked: false,
         }],
     }
 }

@@ -44,6 +44,7 @@ fn options() -> pb::JobOptions {
         search_frame_tolerance: None,
         cache: None,
         rescue: None,
+        untracked_search: None,
     }
 }
 

@@ -1,5 +1,6 @@
 //! Fits that use tracks: perfect 3-D markers derived from the synthetic truth must pull the
-//! fitted cloth closer to the true one than the silhouettes alone do.
+//! fitted cloth closer to the true one than the silhouettes alone do, and with
+//! `--untracked-search` the fabric must be the one the silhouettes alone rank best.
 
 use std::path::Path;
 
@@ -18,20 +19,29 @@ fn tracking_table() -> String {
 }
 
 /// Fits `scene` (its first `FRAMES` frames, a short outer search) into `out`.
-fn fit(scene: &Path, out: &Path) {
-    clothfit(&[
+fn fit(scene: &Path, out: &Path, extra: &[&str]) {
+    let frames = FRAMES.to_string();
+    let mut args = vec![
         "fit",
         scene.to_str().unwrap(),
         "--out",
         out.to_str().unwrap(),
         "--frames",
-        &FRAMES.to_string(),
+        &frames,
         "--max-evaluations",
         "4",
         "--threads",
         "2",
-    ])
-    .success();
+    ];
+    args.extend_from_slice(extra);
+    clothfit(&args).success();
+}
+
+/// The fabric a fit wrote to its `result.json`.
+fn fitted_fabric(out: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("result.json")).unwrap();
+    let result: serde_json::Value = serde_json::from_str(&text).unwrap();
+    result["fabric"].clone()
 }
 
 /// Mean distance of the fitted vertices from the true ones over the fitted frames, m.
@@ -71,13 +81,15 @@ fn truth_markers_lower_the_vertex_error_of_a_fit() {
     write_tracks(&scene.join("tracks/reference.json"), &tracks).unwrap();
 
     let plain = tmp.path().join("plain");
-    fit(&scene, &plain);
+    fit(&scene, &plain, &[]);
     let toml = scene.join("scene.toml");
     let mut text = std::fs::read_to_string(&toml).unwrap();
     text += &tracking_table();
     std::fs::write(&toml, text).unwrap();
     let tracked = tmp.path().join("tracked");
-    fit(&scene, &tracked);
+    fit(&scene, &tracked, &[]);
+    let searched_plain = tmp.path().join("searched-plain");
+    fit(&scene, &searched_plain, &["--untracked-search"]);
 
     let (without, with) = (vertex_error(&scene, &plain), vertex_error(&scene, &tracked));
     println!(
@@ -89,6 +101,20 @@ fn truth_markers_lower_the_vertex_error_of_a_fit() {
         with < without,
         "tracks did not help: {:.2} mm with, {:.2} mm without",
         1e3 * with,
+        1e3 * without
+    );
+    // The search without tracks is the untracked scene's search, to the bit; the result is
+    // still pulled.
+    assert_eq!(fitted_fabric(&searched_plain), fitted_fabric(&plain));
+    let searched = vertex_error(&scene, &searched_plain);
+    println!(
+        "with tracks in the result fits only: {:.2} mm",
+        1e3 * searched
+    );
+    assert!(
+        searched < without,
+        "tracks in the result fits did not help: {:.2} mm with, {:.2} mm without",
+        1e3 * searched,
         1e3 * without
     );
 }

@@ -85,6 +85,7 @@ impl StepCache {
     ) -> (String, FrameEvaluator) {
         let trial = Trial {
             coarse: step.coarse,
+            untracked: step.untracked,
             ..Trial::new(step.fabric, step.pose, 0)
         };
         // Every bit of what the evaluator is built from: a step restores the whole cloth
@@ -92,12 +93,17 @@ impl StepCache {
         let key = format!("{scene_id}/{}", wire::trial_key(&trial));
         let idle = lock(&self.evaluators).get_mut(&key).and_then(Vec::pop);
         let evaluator = idle.unwrap_or_else(|| {
-            FrameEvaluator::new(
+            let evaluator = FrameEvaluator::new(
                 &trial.simulated(&scene.data.scene),
                 &step.fabric,
                 &step.pose,
                 Arc::clone(&scene.observations),
-            )
+            );
+            if step.untracked {
+                evaluator.without_tracks()
+            } else {
+                evaluator
+            }
         });
         (key, evaluator)
     }

@@ -42,6 +42,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             search_frame_tolerance: args.search_frame_tolerance_mm.map(|mm| mm * 1e-3),
             cache: args.no_cache.then_some(false),
             rescue: args.rescue.then_some(true),
+            untracked_search: args.untracked_search.then_some(true),
         },
     )?;
     let result = runtime()?.block_on(async {

@@ -102,6 +102,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             search_frame_tolerance: args.search_frame_tolerance_mm.map(|mm| mm * 1e-3),
             cache: args.no_cache.then_some(false),
             rescue: args.rescue.then_some(true),
+            untracked_search: args.untracked_search.then_some(true),
         },
     )?;
     runtime()?.block_on(async {

@@ -45,6 +45,14 @@ impl FrameEvaluator {
         }
     }
 
+    /// The evaluator with the tracks of its observations left out: the cloth is pulled by
+    /// their silhouettes when they ask for it, never by their tracks.
+    #[must_use]
+    pub fn without_tracks(mut self) -> FrameEvaluator {
+        self.run = self.run.with_attraction(None);
+        self
+    }
+
     /// Simulates from `start` (the state at frame `frame − 1`) to `frame` with the driven
     /// points at `targets` (and frame `frame`'s tracks pulling), and returns the fit error there. The reached state is then
     /// [`FrameEvaluator::state`].

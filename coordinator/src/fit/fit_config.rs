@@ -61,6 +61,15 @@ pub struct FitConfig {
     ///
     /// [`Trial::chains`]: super::Trial::chains
     pub rescue: bool,
+    /// Run the outer search's trials (the pose trials, the pilot and the fabric candidates)
+    /// without the scene's tracks ([`Trial::untracked`]), so that fabrics are ranked by the
+    /// silhouettes alone, while the fits over every frame, which give the result, are pulled
+    /// by them. Pulled everywhere, the search ranks fabrics by the silhouettes of a cloth the
+    /// tracks also shape, and may walk to a stiff fabric the pull holds in place (see the
+    /// README). Default off; no effect on a scene without tracks.
+    ///
+    /// [`Trial::untracked`]: super::Trial::untracked
+    pub untracked_search: bool,
 }
 
 /// Continuation over frames: the outer search first fits the fabric to the first
@@ -206,6 +215,7 @@ impl Default for FitConfig {
             search_resolution: None,
             search_tolerance: None,
             rescue: false,
+            untracked_search: false,
         }
     }
 }

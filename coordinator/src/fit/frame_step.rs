@@ -114,6 +114,18 @@ impl LocalSteps {
             )),
         }
     }
+
+    /// The steps with the observations' tracks left out (`Trial::untracked`).
+    #[must_use]
+    pub fn without_tracks(self) -> LocalSteps {
+        let evaluator = self
+            .evaluator
+            .into_inner()
+            .unwrap_or_else(|p| p.into_inner());
+        LocalSteps {
+            evaluator: Mutex::new(evaluator.without_tracks()),
+        }
+    }
 }
 
 impl FrameStepper for LocalSteps {

@@ -49,7 +49,10 @@ pub fn fit_frames(
     cancel: &AtomicBool,
 ) -> InnerFit {
     let scene = trial.simulated(scene);
-    let steps = LocalSteps::new(&scene, &trial.fabric, &trial.pose, observations);
+    let mut steps = LocalSteps::new(&scene, &trial.fabric, &trial.pose, observations);
+    if trial.untracked {
+        steps = steps.without_tracks();
+    }
     futures::executor::block_on(fit_frames_with(
         &steps,
         &scene,

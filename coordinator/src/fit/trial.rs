@@ -38,6 +38,9 @@ pub struct Trial {
     /// that follows the cloth (see [`super::fit_frames_with`]); `None`: one fit, with
     /// `lookahead`.
     pub chains: Option<Chains>,
+    /// Simulate without the scene's tracks pulling (see `FitConfig::untracked_search`);
+    /// `false`: they pull whenever the scene has them.
+    pub untracked: bool,
 }
 
 /// The fits of one trial run beside each other, one per look-ahead weight.
@@ -64,6 +67,7 @@ impl Trial {
             tolerance: None,
             coarse: None,
             chains: None,
+            untracked: false,
         }
     }
 

@@ -105,7 +105,9 @@ async fn fit_async(
     let frames = config.frames.unwrap_or(scene.frames).clamp(1, scene.frames);
     let mut inner_evaluations = 0;
     // The search's trials simulate a coarser cloth where the scene's is finer (see
-    // `FitConfig::search_resolution`); the fits that give the result use the scene's.
+    // `FitConfig::search_resolution`), and without the scene's tracks when asked (see
+    // `FitConfig::untracked_search`); the fits that give the result simulate the scene as it
+    // is, in fits of their own.
     let coarse = config
         .search_resolution
         .filter(|&side| scene.coarsened(side as usize).is_some());
@@ -115,13 +117,18 @@ async fn fit_async(
             "the outer search simulates a coarser cloth"
         );
     }
-    let searched = |trial: Trial| Trial { coarse, ..trial };
-    // The pose trials, the pilot and the candidates: only they take the search's tolerance.
+    let untracked = config.untracked_search && observations.attraction().is_some();
+    if untracked {
+        info!("the outer search runs without the tracks");
+    }
+    let refit = coarse.is_some() || untracked;
     let tolerance = config.search_tolerance;
-    let ranking = |trial: Trial| Trial {
+    let search = SearchTrials {
+        coarse,
         tolerance,
-        ..searched(trial)
+        untracked,
     };
+    let (searched, ranking) = (|t| search.searched(t), |t| search.ranking(t));
 
     let (pose, pose_estimate) = match scene.initial {
         InitialPose::Known(pose) => (pose, None),
@@ -248,8 +255,7 @@ async fn fit_async(
             frames: stage_frames,
             early_abandon: config.early_abandon,
             guide: stage_guide.clone(),
-            coarse,
-            tolerance,
+            search,
             cancel: Arc::clone(&cancel),
         };
         info!(stage = k, frames = stage_frames, "outer search");
@@ -272,7 +278,7 @@ async fn fit_async(
         let Some((fabric, outcome)) = tally.best else {
             break;
         };
-        if cancel.load(Ordering::Relaxed) || (stage_frames == frames && coarse.is_some()) {
+        if cancel.load(Ordering::Relaxed) || (stage_frames == frames && refit) {
             best = Some((fabric, outcome));
             break;
         }
@@ -318,10 +324,10 @@ async fn fit_async(
         let reason = failure.unwrap_or_else(|| "no evaluation completed".into());
         return Err(FitError::NoCompleteFit { reason });
     };
-    if coarse.is_some() && !cancel.load(Ordering::Relaxed) {
+    if refit && !cancel.load(Ordering::Relaxed) {
         info!(
             frames,
-            "the best fabric over every frame on the scene's cloth"
+            "the best fabric over every frame on the scene's cloth, with its tracks"
         );
         let fine = Trial::new(fabric, pose, frames);
         let (fine, evaluations) = fit_every_frame(runner, fine, config, &outcome).await?;
@@ -505,11 +511,38 @@ struct OuterStage<'a, R, F> {
     early_abandon: bool,
     /// The driven motion every candidate's frame searches start from.
     guide: Option<Arc<Guide>>,
-    /// The trials' `coarse`.
-    coarse: Option<u32>,
-    /// The trials' `tolerance`.
-    tolerance: Option<f64>,
+    search: SearchTrials,
     cancel: Arc<AtomicBool>,
+}
+
+/// How the outer search's trials differ from the fits that give the result.
+#[derive(Clone, Copy, Debug)]
+struct SearchTrials {
+    /// `Trial::coarse` of every search trial (`FitConfig::search_resolution`).
+    coarse: Option<u32>,
+    /// `Trial::tolerance` of the trials that rank fabrics (`FitConfig::search_tolerance`).
+    tolerance: Option<f64>,
+    /// `Trial::untracked` of every search trial (`FitConfig::untracked_search`).
+    untracked: bool,
+}
+
+impl SearchTrials {
+    /// `trial` as one of the search's fits over every frame, which choose the next stage.
+    fn searched(self, trial: Trial) -> Trial {
+        Trial {
+            coarse: self.coarse,
+            untracked: self.untracked,
+            ..trial
+        }
+    }
+
+    /// `trial` as a pose trial, the pilot or a fabric candidate: the trials that rank.
+    fn ranking(self, trial: Trial) -> Trial {
+        Trial {
+            tolerance: self.tolerance,
+            ..self.searched(trial)
+        }
+    }
 }
 
 impl<R, F> OuterStage<'_, R, F>
@@ -595,13 +628,11 @@ where
         // depend on how soon a worker is free.
         let best = self.incumbent.value();
         let fabric = (stage.fabric_at)(x);
-        let trial = Trial {
+        let trial = stage.search.ranking(Trial {
             abandon_above: stage.early_abandon.then_some(best),
             guide: stage.guide.clone(),
-            coarse: stage.coarse,
-            tolerance: stage.tolerance,
             ..Trial::new(fabric, stage.pose, stage.frames)
-        };
+        });
         async move {
             if stage.cancel.load(Ordering::Relaxed) {
                 return EvalOutcome::failed("cancelled");
@@ -924,6 +955,21 @@ mod tests {
                 .iter()
                 .any(|(_, o)| o.frame_errors == outcome.best.frame_errors));
         }
+    }
+
+    /// On a scene without tracks an untracked search is the search: the same trials, no fits
+    /// of the result's own.
+    #[test]
+    fn an_untracked_search_of_a_scene_without_tracks_changes_nothing() {
+        let (outcome, trials) = recorded_fit(FitConfig::default());
+        let (untracked, untracked_trials) = recorded_fit(FitConfig {
+            untracked_search: true,
+            ..FitConfig::default()
+        });
+        assert_eq!(untracked_trials, trials);
+        assert!(trials.iter().all(|(t, _)| !t.untracked));
+        assert_eq!(untracked.fabric, outcome.fabric);
+        assert_eq!(untracked.best.frame_errors, outcome.best.frame_errors);
     }
 
     #[test]

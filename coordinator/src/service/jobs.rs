@@ -542,6 +542,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(r) = o.rescue {
         config.rescue = r;
     }
+    if let Some(u) = o.untracked_search {
+        config.untracked_search = u;
+    }
     if let Some(c) = o.cache {
         (config.outer.cache, config.inner.cache) = (c, c);
     }
@@ -709,6 +712,25 @@ mod tests {
         };
         assert_eq!(
             [rescue(None), rescue(Some(false)), rescue(Some(true))],
+            [false, false, true]
+        );
+    }
+
+    #[test]
+    fn the_search_is_tracked_unless_asked_otherwise() {
+        let untracked = |u| {
+            fit_config(&pb::JobOptions {
+                untracked_search: u,
+                ..Default::default()
+            })
+            .untracked_search
+        };
+        assert_eq!(
+            [
+                untracked(None),
+                untracked(Some(false)),
+                untracked(Some(true))
+            ],
             [false, false, true]
         );
     }

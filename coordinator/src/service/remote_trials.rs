@@ -79,6 +79,7 @@ impl RemoteTrials {
             fabric: pb::Fabric::from(&trial.fabric),
             pose: pb::Pose::from(&trial.pose),
             coarse: trial.coarse,
+            untracked: trial.untracked,
             particles: scene.grid.len(),
             lost: AtomicBool::new(false),
         };
@@ -113,6 +114,8 @@ struct RemoteSteps<'a> {
     pose: pb::Pose,
     /// The trial's `coarse`, which each step carries.
     coarse: Option<u32>,
+    /// The trial's `untracked`, which each step carries.
+    untracked: bool,
     particles: usize,
     /// Set when a step got no answer: the fit's outcome is then not the trial's.
     lost: AtomicBool,
@@ -130,6 +133,7 @@ impl FrameStepper for RemoteSteps<'_> {
                 &self.fabric,
                 &self.pose,
                 self.coarse,
+                self.untracked,
                 &step,
             )],
         };

@@ -99,6 +99,7 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
             lookaheads: c.lookaheads.clone(),
             lost_error: c.lost_error,
         }),
+        untracked: t.untracked,
     }
 }
 
@@ -168,6 +169,7 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         tolerance,
         coarse: coarse(c)?,
         chains: chains(c)?,
+        untracked: c.untracked,
     })
 }
 
@@ -327,6 +329,9 @@ pub fn trial_key(t: &Trial) -> String {
     if let Some(side) = t.coarse {
         key.push_str(&format!("-c{side}"));
     }
+    if t.untracked {
+        key.push_str("-u");
+    }
     if let Some(tolerance) = t.tolerance {
         key.push_str(&format!("-t{:016x}", tolerance.to_bits()));
     }
@@ -340,13 +345,14 @@ pub fn trial_key(t: &Trial) -> String {
 }
 
 /// A frame step of the inner fit of `fabric` from `pose` (on the scene coarsened to
-/// `coarse`, when set) as a candidate, its start state inline (the pool leaves it out for a
+/// `coarse`, when set; without its tracks when `untracked`) as a candidate, its start state inline (the pool leaves it out for a
 /// worker that holds it).
 pub fn step_candidate(
     id: u64,
     fabric: &pb::Fabric,
     pose: &pb::Pose,
     coarse: Option<u32>,
+    untracked: bool,
     step: &FrameStep,
 ) -> pb::Candidate {
     let state = pb::ClothState::from(&step.start.state);
@@ -362,6 +368,7 @@ pub fn step_candidate(
         coarse,
         tolerance: None,
         chains: None,
+        untracked,
         step: Some(pb::FrameStep {
             frame: step.frame,
             state_id,
@@ -381,6 +388,8 @@ pub struct StepInput {
     pub pose: Pose,
     /// The fit's `Trial::coarse`: the step simulates the scene coarsened to it.
     pub coarse: Option<u32>,
+    /// The fit's `Trial::untracked`: the step simulates without the scene's tracks.
+    pub untracked: bool,
     /// Particles of the cloth the step simulates, which its start state must have.
     pub particles: usize,
     pub frame: u32,
@@ -470,6 +479,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
         fabric,
         pose,
         coarse,
+        untracked: c.untracked,
         particles,
         frame: step.frame,
         state_id: step.state_id.clone(),
@@ -569,6 +579,7 @@ pub fn vec3s(points: &[Vec3]) -> Vec<pb::Vec3> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fit::StartState;
 
     /// Inner settings cross the wire unchanged, and settings from before a field existed
     /// read as its default.
@@ -615,6 +626,40 @@ mod tests {
             };
             let e = trial(&c, &scene).expect_err("rejected");
             assert!(e.to_string().contains("tolerance"), "{bad}: {e}");
+        }
+    }
+
+    /// A trial's `untracked` crosses the wire, in a whole trial and in each of its frame steps,
+    /// and keys its results apart from the same trial's with the tracks.
+    #[test]
+    fn a_trials_untracked_round_trips_in_trials_and_steps() {
+        let scene = crate::fit::small_lift_corner(5).scene;
+        let tracked = Trial::new(scene.fabric, Default::default(), 5);
+        let untracked = Trial {
+            untracked: true,
+            ..tracked.clone()
+        };
+        for t in [&tracked, &untracked] {
+            assert_eq!(trial(&candidate(1, t), &scene).expect("valid"), *t);
+        }
+        assert_ne!(trial_key(&tracked), trial_key(&untracked));
+        let step = FrameStep {
+            frame: 1,
+            start: StartState::new(ClothState::at_rest(
+                scene.grid.flat_positions(&Default::default()),
+            )),
+            targets: vec![Vec3::new(0.0, 0.1, 0.0)],
+            lookahead: None,
+            lookahead_bound: None,
+            keep_state: false,
+        };
+        let (fabric, pose) = (
+            pb::Fabric::from(&scene.fabric),
+            pb::Pose::from(&Pose::default()),
+        );
+        for untracked in [false, true] {
+            let c = step_candidate(1, &fabric, &pose, None, untracked, &step);
+            assert_eq!(step_input(&c, &scene).expect("valid").untracked, untracked);
         }
     }
 
