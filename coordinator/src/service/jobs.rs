@@ -701,37 +701,20 @@ mod tests {
         }
     }
 
+    /// Rescue and the untracked search are off unless a job asks for them.
     #[test]
-    fn rescue_is_off_unless_asked_for() {
-        let rescue = |r| {
-            fit_config(&pb::JobOptions {
+    fn rescue_and_the_untracked_search_are_off_unless_asked_for() {
+        let set = |r| {
+            let config = fit_config(&pb::JobOptions {
                 rescue: r,
+                untracked_search: r,
                 ..Default::default()
-            })
-            .rescue
+            });
+            [config.rescue, config.untracked_search]
         };
         assert_eq!(
-            [rescue(None), rescue(Some(false)), rescue(Some(true))],
-            [false, false, true]
-        );
-    }
-
-    #[test]
-    fn the_search_is_tracked_unless_asked_otherwise() {
-        let untracked = |u| {
-            fit_config(&pb::JobOptions {
-                untracked_search: u,
-                ..Default::default()
-            })
-            .untracked_search
-        };
-        assert_eq!(
-            [
-                untracked(None),
-                untracked(Some(false)),
-                untracked(Some(true))
-            ],
-            [false, false, true]
+            [set(None), set(Some(false)), set(Some(true))],
+            [[false; 2], [false; 2], [true; 2]]
         );
     }
 
