@@ -369,7 +369,18 @@ pub fn replay(
     pose: &Pose,
     driven: &[Vec<Vec3>],
 ) -> Result<Vec<Vec<Vec3>>, String> {
-    let mut evaluator = FrameEvaluator::new(scene, fabric, pose, Arc::clone(observations));
+    let evaluator = FrameEvaluator::new(scene, fabric, pose, Arc::clone(observations));
+    replay_with(evaluator, scene, pose, driven)
+}
+
+/// [`replay`] with `evaluator`, made for `scene`'s fabric and `pose` (with or without the
+/// tracks, as the fit that found `driven` simulated).
+pub fn replay_with(
+    mut evaluator: FrameEvaluator,
+    scene: &Scene,
+    pose: &Pose,
+    driven: &[Vec<Vec3>],
+) -> Result<Vec<Vec<Vec3>>, String> {
     let mut state = ClothState::at_rest(scene.grid.flat_positions(pose));
     let mut positions = vec![state.positions.clone()];
     for (frame, targets) in (1..).zip(driven.iter().skip(1)) {

@@ -4,7 +4,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_cloth::pipeline::{FrameScorer, Observations};
+use clothfit_cloth::pipeline::{FrameEvaluator, FrameScorer, Observations};
 use clothfit_cloth::scene::{InitialPose, Scene, SceneData};
 
 use crate::apps::{
@@ -13,7 +13,7 @@ use crate::apps::{
 };
 
 use super::fit_config::followed_frames;
-use super::inner_fit::{ranking_error, replay, InnerFit};
+use super::inner_fit::{ranking_error, replay_with, InnerFit};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 use super::trial::{Chains, Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::FitConfig;
@@ -177,7 +177,7 @@ async fn fit_async(
         if let Some(reason) = outcome.failure.clone() {
             return Err(FitError::NoCompleteFit { reason });
         }
-        let best = complete(scene, &observations, &scene.fabric, &pose, outcome)?;
+        let best = complete(scene, &observations, &scene.fabric, &pose, outcome, false)?;
         return Ok(FitOutcome {
             fabric: scene.fabric,
             pose,
@@ -324,6 +324,9 @@ async fn fit_async(
         let reason = failure.unwrap_or_else(|| "no evaluation completed".into());
         return Err(FitError::NoCompleteFit { reason });
     };
+    // Until the refit replaces it, the outcome is a search trial's, simulated as the search
+    // simulates.
+    let mut untracked_outcome = untracked;
     if refit && !cancel.load(Ordering::Relaxed) {
         info!(
             frames,
@@ -333,8 +336,16 @@ async fn fit_async(
         let (fine, evaluations) = fit_every_frame(runner, fine, config, &outcome).await?;
         inner_evaluations += evaluations;
         outcome = fine;
+        untracked_outcome = false;
     }
-    let best = complete(scene, &observations, &fabric, &pose, outcome)?;
+    let best = complete(
+        scene,
+        &observations,
+        &fabric,
+        &pose,
+        outcome,
+        untracked_outcome,
+    )?;
     Ok(FitOutcome {
         fabric,
         pose,
@@ -463,8 +474,15 @@ fn complete(
     fabric: &Fabric,
     pose: &Pose,
     outcome: TrialOutcome,
+    untracked: bool,
 ) -> Result<InnerFit, FitError> {
-    let positions = replay(scene, observations, fabric, pose, &outcome.driven)
+    let evaluator = FrameEvaluator::new(scene, fabric, pose, Arc::clone(observations));
+    let evaluator = if untracked {
+        evaluator.without_tracks()
+    } else {
+        evaluator
+    };
+    let positions = replay_with(evaluator, scene, pose, &outcome.driven)
         .map_err(|reason| FitError::NoCompleteFit { reason })?;
     Ok(InnerFit {
         total_error: outcome.total_error,
