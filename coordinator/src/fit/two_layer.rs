@@ -330,7 +330,7 @@ async fn fit_async(
     if refit && !cancel.load(Ordering::Relaxed) {
         info!(
             frames,
-            "the best fabric over every frame on the scene's cloth, with its tracks"
+            "the best fabric over every frame, simulated as the scene is"
         );
         let fine = Trial::new(fabric, pose, frames);
         let (fine, evaluations) = fit_every_frame(runner, fine, config, &outcome).await?;
