@@ -93,17 +93,7 @@ impl StepCache {
         let key = format!("{scene_id}/{}", wire::trial_key(&trial));
         let idle = lock(&self.evaluators).get_mut(&key).and_then(Vec::pop);
         let evaluator = idle.unwrap_or_else(|| {
-            let evaluator = FrameEvaluator::new(
-                &trial.simulated(&scene.data.scene),
-                &step.fabric,
-                &step.pose,
-                Arc::clone(&scene.observations),
-            );
-            if step.untracked {
-                evaluator.without_tracks()
-            } else {
-                evaluator
-            }
+            trial.evaluator(&trial.simulated(&scene.data.scene), &scene.observations)
         });
         (key, evaluator)
     }

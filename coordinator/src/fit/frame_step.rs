@@ -105,25 +105,20 @@ impl LocalSteps {
         pose: &Pose,
         observations: &Arc<Observations>,
     ) -> LocalSteps {
-        LocalSteps {
-            evaluator: Mutex::new(FrameEvaluator::new(
-                scene,
-                fabric,
-                pose,
-                Arc::clone(observations),
-            )),
-        }
+        LocalSteps::from(FrameEvaluator::new(
+            scene,
+            fabric,
+            pose,
+            Arc::clone(observations),
+        ))
     }
+}
 
-    /// The steps with the observations' tracks left out (`Trial::untracked`).
-    #[must_use]
-    pub fn without_tracks(self) -> LocalSteps {
-        let evaluator = self
-            .evaluator
-            .into_inner()
-            .unwrap_or_else(|p| p.into_inner());
+impl From<FrameEvaluator> for LocalSteps {
+    /// Steps run with `evaluator` (made for the steps' scene, fabric and pose).
+    fn from(evaluator: FrameEvaluator) -> LocalSteps {
         LocalSteps {
-            evaluator: Mutex::new(evaluator.without_tracks()),
+            evaluator: Mutex::new(evaluator),
         }
     }
 }

@@ -49,10 +49,7 @@ pub fn fit_frames(
     cancel: &AtomicBool,
 ) -> InnerFit {
     let scene = trial.simulated(scene);
-    let mut steps = LocalSteps::new(&scene, &trial.fabric, &trial.pose, observations);
-    if trial.untracked {
-        steps = steps.without_tracks();
-    }
+    let steps = LocalSteps::from(trial.evaluator(&scene, observations));
     futures::executor::block_on(fit_frames_with(
         &steps,
         &scene,

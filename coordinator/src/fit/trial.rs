@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_cloth::pipeline::Observations;
+use clothfit_cloth::pipeline::{FrameEvaluator, Observations};
 use clothfit_cloth::scene::Scene;
 
 use crate::apps::{AppsError, EvalOutcome, WorkerPool};
@@ -74,6 +74,22 @@ impl Trial {
     /// The scene as this trial simulates it.
     pub fn simulated<'a>(&self, scene: &'a Scene) -> Cow<'a, Scene> {
         simulated_scene(scene, self.coarse)
+    }
+
+    /// An evaluator of the trial's frames on `simulated` (the scene as [`Trial::simulated`]
+    /// gives it): its fabric and pose, pulled by the observations' tracks unless `untracked`.
+    pub fn evaluator(&self, simulated: &Scene, observations: &Arc<Observations>) -> FrameEvaluator {
+        let evaluator = FrameEvaluator::new(
+            simulated,
+            &self.fabric,
+            &self.pose,
+            Arc::clone(observations),
+        );
+        if self.untracked {
+            evaluator.without_tracks()
+        } else {
+            evaluator
+        }
     }
 }
 

@@ -4,7 +4,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use clothfit_cloth::model::{Fabric, Pose};
-use clothfit_cloth::pipeline::{FrameEvaluator, FrameScorer, Observations};
+use clothfit_cloth::pipeline::{FrameScorer, Observations};
 use clothfit_cloth::scene::{InitialPose, Scene, SceneData};
 
 use crate::apps::{
@@ -476,14 +476,17 @@ fn complete(
     outcome: TrialOutcome,
     untracked: bool,
 ) -> Result<InnerFit, FitError> {
-    let evaluator = FrameEvaluator::new(scene, fabric, pose, Arc::clone(observations));
-    let evaluator = if untracked {
-        evaluator.without_tracks()
-    } else {
-        evaluator
+    let replayed = Trial {
+        untracked,
+        ..Trial::new(*fabric, *pose, 0)
     };
-    let positions = replay_with(evaluator, scene, pose, &outcome.driven)
-        .map_err(|reason| FitError::NoCompleteFit { reason })?;
+    let positions = replay_with(
+        replayed.evaluator(scene, observations),
+        scene,
+        pose,
+        &outcome.driven,
+    )
+    .map_err(|reason| FitError::NoCompleteFit { reason })?;
     Ok(InnerFit {
         total_error: outcome.total_error,
         frame_errors: outcome.frame_errors,
