@@ -154,6 +154,11 @@ pub struct SubmitArgs {
     /// with it.
     #[arg(long)]
     pub untracked_search: bool,
+    /// Weight of the driven points' squared acceleration (per m², in m per frame²) added to
+    /// each frame's search, which keeps a point the silhouettes hardly see on a smooth path
+    /// (default 0: off).
+    #[arg(long, value_parser = parse_weight)]
+    pub smoothness: Option<f64>,
 }
 
 #[derive(Debug, Args)]
@@ -477,6 +482,11 @@ pub struct FitArgs {
     /// with it.
     #[arg(long)]
     pub untracked_search: bool,
+    /// Weight of the driven points' squared acceleration (per m², in m per frame²) added to
+    /// each frame's search, which keeps a point the silhouettes hardly see on a smooth path
+    /// (default 0: off).
+    #[arg(long, value_parser = parse_weight)]
+    pub smoothness: Option<f64>,
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.

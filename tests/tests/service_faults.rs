@@ -45,6 +45,7 @@ fn options() -> pb::JobOptions {
         cache: None,
         rescue: None,
         untracked_search: None,
+        smoothness: None,
     }
 }
 

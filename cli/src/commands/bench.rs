@@ -32,6 +32,10 @@ struct Variant {
 /// comparison on the 20×20 clip measures.
 const SILHOUETTE_PULL_RATE: f64 = 1600.0;
 
+/// The weight of the driven points' squared acceleration in the "smoothness" variant: the
+/// weight the README's comparison over five seeds measures.
+const SMOOTHNESS: f64 = 10.0;
+
 /// The synthetic scene both modes fit, rendered in memory, and the settings they start from.
 struct Setup {
     synth: SynthScene,
@@ -217,6 +221,17 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             name: "rescue",
             config: FitConfig {
                 rescue: true,
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
+            name: "smoothness",
+            config: FitConfig {
+                inner: InnerConfig {
+                    smoothness: SMOOTHNESS,
+                    ..base.inner.clone()
+                },
                 ..base.clone()
             },
             pull: None,

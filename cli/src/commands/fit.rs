@@ -43,6 +43,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
             cache: args.no_cache.then_some(false),
             rescue: args.rescue.then_some(true),
             untracked_search: args.untracked_search.then_some(true),
+            smoothness: args.smoothness,
         },
     )?;
     let result = runtime()?.block_on(async {

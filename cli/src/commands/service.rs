@@ -103,6 +103,7 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             cache: args.no_cache.then_some(false),
             rescue: args.rescue.then_some(true),
             untracked_search: args.untracked_search.then_some(true),
+            smoothness: args.smoothness,
         },
     )?;
     runtime()?.block_on(async {

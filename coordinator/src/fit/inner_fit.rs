@@ -745,6 +745,28 @@ mod tests {
         }
     }
 
+    /// Sees the corner as [`GLIDE`] does up to frame `BLIND_FROM`, and after that its x and z
+    /// alone, with its height only as a faint lure upwards.
+    struct FaintHeight;
+
+    impl FrameStepper for FaintHeight {
+        fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
+            let error = |frame: u32, at: &[Vec3]| {
+                let off = at[0] - truth(frame);
+                if frame < BLIND_FROM {
+                    off.norm_squared()
+                } else {
+                    off.x * off.x + off.z * off.z + 0.01 * (-at[0].y).exp()
+                }
+            };
+            std::future::ready(Ok(StepValue {
+                error: error(step.frame, &step.targets),
+                lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
+                reached: step.keep_state.then(|| step.start.state.clone()),
+            }))
+        }
+    }
+
     /// Asks for every look-ahead, whatever bound the search sets.
     struct EveryLookahead(LocalSteps);
 
@@ -890,6 +912,28 @@ mod tests {
             "mean offsets {short_off} and {complete_off} m"
         );
         assert_fewer_simulations(&short, &complete, "waves of two trials");
+    }
+
+    #[test]
+    fn smoothness_holds_a_point_the_cameras_hardly_see_to_its_steady_motion() {
+        let height_off = |smoothness| {
+            let config = InnerConfig {
+                smoothness,
+                ..InnerConfig::default()
+            };
+            let (_, fit) = fit_with(&FaintHeight, &config);
+            (0..)
+                .zip(&fit.driven)
+                .map(|(frame, driven)| (driven[0].y - truth(frame).y).abs())
+                .fold(0.0, f64::max)
+        };
+        let (free, smooth) = (height_off(0.0), height_off(100.0));
+        // The search's steps of 2 mm and more leave the smooth corner a few millimetres off.
+        assert!(
+            free > 0.5,
+            "without smoothness the corner rose only {free} m"
+        );
+        assert!(smooth < 0.01, "with smoothness the corner rose {smooth} m");
     }
 
     #[test]

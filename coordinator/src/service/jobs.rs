@@ -491,6 +491,10 @@ fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
             )));
         }
     }
+    if let Some(w) = o.smoothness {
+        wire::non_negative(w, "options.smoothness")
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
+    }
     if o.search_resolution == Some(1) {
         return Err(Status::invalid_argument(
             "options.search_resolution: must be 0 (the scene's grid) or >= 2, got 1",
@@ -544,6 +548,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     }
     if let Some(u) = o.untracked_search {
         config.untracked_search = u;
+    }
+    if let Some(w) = o.smoothness {
+        config.inner.smoothness = w;
     }
     if let Some(c) = o.cache {
         (config.outer.cache, config.inner.cache) = (c, c);
@@ -698,6 +705,28 @@ mod tests {
         assert!(ok(0.004).is_ok());
         for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
             assert!(ok(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_smoothness_weighs_the_frame_searches_acceleration() {
+        assert_eq!(
+            fit_config(&pb::JobOptions::default()).inner.smoothness,
+            crate::fit::InnerConfig::default().smoothness
+        );
+        let with = |w| pb::JobOptions {
+            smoothness: Some(w),
+            ..Default::default()
+        };
+        assert_eq!(fit_config(&with(30.0)).inner.smoothness, 30.0);
+        assert!(check_options(&with(0.0), 10).is_ok());
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let e = check_options(&with(bad), 10).expect_err("a bad smoothness");
+            assert!(
+                e.message().contains("options.smoothness"),
+                "{}",
+                e.message()
+            );
         }
     }
 
