@@ -698,13 +698,21 @@ mod tests {
         }
     }
 
+    /// A stub's value of `step`: `error` of its frame's targets and of its look-ahead's.
+    fn scored(
+        step: FrameStep,
+        error: impl Fn(u32, &[Vec3]) -> f64,
+    ) -> std::future::Ready<Result<StepValue, String>> {
+        std::future::ready(Ok(StepValue {
+            error: error(step.frame, &step.targets),
+            lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
+            reached: step.keep_state.then(|| step.start.state.clone()),
+        }))
+    }
+
     impl FrameStepper for FadingView {
         fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
-            std::future::ready(Ok(StepValue {
-                error: error(step.frame, &step.targets),
-                lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
-                reached: step.keep_state.then(|| step.start.state.clone()),
-            }))
+            scored(step, error)
         }
     }
 
@@ -713,11 +721,7 @@ mod tests {
 
     impl FrameStepper for Lure {
         fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
-            std::future::ready(Ok(StepValue {
-                error: (-step.targets[0].x).exp(),
-                lookahead_error: step.lookahead.map(|next| (-next[0].x).exp()),
-                reached: step.keep_state.then(|| step.start.state.clone()),
-            }))
+            scored(step, |_, at| (-at[0].x).exp())
         }
     }
 
@@ -736,12 +740,7 @@ mod tests {
 
     impl FrameStepper for Follow {
         fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
-            let error = |frame: u32, at: &[Vec3]| (at[0] - (self.0)(frame)).norm_squared();
-            std::future::ready(Ok(StepValue {
-                error: error(step.frame, &step.targets),
-                lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
-                reached: step.keep_state.then(|| step.start.state.clone()),
-            }))
+            scored(step, |frame, at| (at[0] - (self.0)(frame)).norm_squared())
         }
     }
 
@@ -759,11 +758,7 @@ mod tests {
                     off.x * off.x + off.z * off.z + 0.01 * (-at[0].y).exp()
                 }
             };
-            std::future::ready(Ok(StepValue {
-                error: error(step.frame, &step.targets),
-                lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
-                reached: step.keep_state.then(|| step.start.state.clone()),
-            }))
+            scored(step, error)
         }
     }
 
