@@ -156,9 +156,20 @@ pub struct SubmitArgs {
     pub untracked_search: bool,
     /// Weight of the driven points' squared acceleration (per m², in m per frame²) added to
     /// each frame's search, which keeps a point the silhouettes hardly see on a smooth path
-    /// (default 0: off).
+    /// (default 0 in the search and 0,10 in the fits over every frame; given, it holds for
+    /// both unless `--search-smoothness` or `--result-smoothness` says otherwise).
     #[arg(long, value_parser = parse_weight)]
     pub smoothness: Option<f64>,
+    /// Smoothness weight of the frame searches that only rank fabrics (the pose trials, the
+    /// pilot and the fabric candidates); the fits over every frame, which give the result,
+    /// follow `--smoothness` and `--result-smoothness`. Default: `--smoothness`.
+    #[arg(long, value_parser = parse_weight)]
+    pub search_smoothness: Option<f64>,
+    /// Smoothness weights of the fits over every frame that give the result, each run with
+    /// every look-ahead weight, the one with the lowest error kept (default `--smoothness`
+    /// when given, else 0,10; one weight runs half as many fits).
+    #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = parse_weight)]
+    pub result_smoothness: Vec<f64>,
 }
 
 #[derive(Debug, Args)]
@@ -272,6 +283,10 @@ pub struct BenchServiceArgs {
     /// Worker counts to measure.
     #[arg(long, value_delimiter = ',', default_values_t = [1, 2])]
     pub workers: Vec<u32>,
+    /// Frame steps each worker is sent beyond its thread, to measure (the coordinator's
+    /// `--queued-steps`).
+    #[arg(long, value_delimiter = ',', default_values_t = [1])]
+    pub queued_steps: Vec<usize>,
     /// Particles along each side of the cloth.
     #[arg(long, default_value_t = 20)]
     pub resolution: usize,
@@ -317,6 +332,9 @@ pub struct BenchFitArgs {
     /// Only the default configuration.
     #[arg(long)]
     pub quick: bool,
+    /// Only these variants, by the names the table prints (e.g. `default,smoothness`).
+    #[arg(long, value_delimiter = ',')]
+    pub variants: Vec<String>,
     /// Also write the table as CSV here.
     #[arg(long)]
     pub csv: Option<PathBuf>,
@@ -484,9 +502,20 @@ pub struct FitArgs {
     pub untracked_search: bool,
     /// Weight of the driven points' squared acceleration (per m², in m per frame²) added to
     /// each frame's search, which keeps a point the silhouettes hardly see on a smooth path
-    /// (default 0: off).
+    /// (default 0 in the search and 0,10 in the fits over every frame; given, it holds for
+    /// both unless `--search-smoothness` or `--result-smoothness` says otherwise).
     #[arg(long, value_parser = parse_weight)]
     pub smoothness: Option<f64>,
+    /// Smoothness weight of the frame searches that only rank fabrics (the pose trials, the
+    /// pilot and the fabric candidates); the fits over every frame, which give the result,
+    /// follow `--smoothness` and `--result-smoothness`. Default: `--smoothness`.
+    #[arg(long, value_parser = parse_weight)]
+    pub search_smoothness: Option<f64>,
+    /// Smoothness weights of the fits over every frame that give the result, each run with
+    /// every look-ahead weight, the one with the lowest error kept (default `--smoothness`
+    /// when given, else 0,10; one weight runs half as many fits).
+    #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = parse_weight)]
+    pub result_smoothness: Vec<f64>,
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.

@@ -39,6 +39,10 @@ pub struct CoordinatorArgs {
     /// Longest one evaluation may take on a worker before it moves to another, s.
     #[arg(long, default_value_t = 900.0)]
     pub eval_deadline_s: f64,
+    /// Frame steps sent to a worker beyond its threads, to wait in its own queue so that no
+    /// thread idles for a round trip (0: only to free threads).
+    #[arg(long, default_value_t = 1)]
+    pub queued_steps: usize,
     /// Largest gRPC message accepted or sent, MiB (a submitted scene travels in one).
     #[arg(long, default_value_t = 256)]
     pub max_message_mib: usize,
@@ -109,6 +113,7 @@ impl CoordinatorArgs {
                 eval_deadline: Duration::from_secs_f64(self.eval_deadline_s),
                 max_message_bytes: self.max_message_mib << 20,
                 worker_security: self.security.client()?,
+                queued_steps: self.queued_steps,
             },
             security: self.security.server()?,
             limits: Limits {

@@ -9,6 +9,7 @@
 
 mod convert;
 pub mod health;
+mod incoming;
 pub mod logging;
 mod scene_bundle;
 pub mod security;
@@ -22,6 +23,7 @@ mod generated {
 
 pub use convert::{content_id, finite, frames_of, required, ConversionError};
 pub use generated::*;
+pub use incoming::nodelay_incoming;
 pub use scene_bundle::{bundle_files, bundle_from_dir, bundle_from_prepared, scene_id};
 
 /// The encoded file-descriptor set of the API, for `tonic-reflection`.

@@ -108,6 +108,7 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             lookahead: None,
             coarse: None,
             tolerance: None,
+            smoothness: None,
             chains: None,
             untracked: false,
         }],
@@ -730,28 +731,37 @@ async fn evaluate_with_a_nan_fabric_names_the_candidates_field() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn negative_or_nan_look_ahead_weights_name_options_lookaheads() {
-    for (weights, needle) in [
-        (vec![0.5, -1.0], "options.lookaheads[1]"),
-        (vec![f64::NAN], "options.lookaheads[0]"),
-        (vec![1.0; 9], "options.lookaheads: at most 8"),
-    ] {
-        let options = |r: &mut pb::SubmitJobRequest| {
-            r.options.as_mut().expect("options").lookaheads = weights;
-        };
-        rejects_submission(options, &[needle]).await;
+async fn negative_or_nan_look_ahead_or_result_smoothness_weights_name_their_option() {
+    type Field = fn(&mut pb::JobOptions) -> &mut Vec<f64>;
+    let fields: [(&str, Field); 2] = [
+        ("lookaheads", |o| &mut o.lookaheads),
+        ("result_smoothness", |o| &mut o.result_smoothness),
+    ];
+    for (name, field) in fields {
+        for (weights, needle) in [
+            (vec![0.5, -1.0], format!("options.{name}[1]")),
+            (vec![f64::NAN], format!("options.{name}[0]")),
+            (vec![1.0; 9], format!("options.{name}: at most 8")),
+        ] {
+            let options = move |r: &mut pb::SubmitJobRequest| {
+                *field(r.options.as_mut().expect("options")) = weights;
+            };
+            rejects_submission(options, &[needle.as_str()]).await;
+        }
     }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn evaluate_with_a_negative_look_ahead_names_the_candidates_lookahead() {
-    let negative = |r: &mut pb::EvaluateRequest| r.candidates[0].lookahead = Some(-0.5);
-    worker_rejects(
-        negative,
-        Code::InvalidArgument,
-        &["candidates[0].lookahead"],
-    )
-    .await;
+async fn evaluate_with_a_negative_look_ahead_or_smoothness_names_the_candidates_field() {
+    type Field = fn(&mut pb::Candidate) -> &mut Option<f64>;
+    let fields: [(&str, Field); 2] = [
+        ("candidates[0].lookahead", |c| &mut c.lookahead),
+        ("candidates[0].smoothness", |c| &mut c.smoothness),
+    ];
+    for (name, field) in fields {
+        let negative = move |r: &mut pb::EvaluateRequest| *field(&mut r.candidates[0]) = Some(-0.5);
+        worker_rejects(negative, Code::InvalidArgument, &[name]).await;
+    }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -762,23 +772,39 @@ async fn a_search_resolution_of_one_names_options_search_resolution() {
     rejects_submission(one, &["options.search_resolution", ">= 2"]).await;
 }
 
+/// An optional number of a job's options.
+type OptionalField = fn(&mut pb::JobOptions) -> &mut Option<f64>;
+
+/// Each of `bad` in each of `fields` is rejected, the message naming the field and `also`.
+async fn rejects_each_value(fields: [(&str, OptionalField); 2], bad: &[f64], also: &[&str]) {
+    for (name, field) in fields {
+        for &value in bad {
+            let set = move |r: &mut pb::SubmitJobRequest| {
+                *field(r.options.as_mut().expect("options")) = Some(value);
+            };
+            rejects_submission(set, &[&[name], also].concat()).await;
+        }
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_frame_tolerance_of_zero_or_nan_names_its_option() {
-    type Field = fn(&mut pb::JobOptions) -> &mut Option<f64>;
-    let fields: [(&str, Field); 2] = [
+    let fields: [(&str, OptionalField); 2] = [
         ("options.frame_tolerance", |o| &mut o.frame_tolerance),
         ("options.search_frame_tolerance", |o| {
             &mut o.search_frame_tolerance
         }),
     ];
-    for (name, field) in fields {
-        for bad in [0.0, -0.001, f64::NAN, f64::INFINITY] {
-            let set = move |r: &mut pb::SubmitJobRequest| {
-                *field(r.options.as_mut().expect("options")) = Some(bad);
-            };
-            rejects_submission(set, &[name, "> 0"]).await;
-        }
-    }
+    rejects_each_value(fields, &[0.0, -0.001, f64::NAN, f64::INFINITY], &["> 0"]).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_negative_or_nan_smoothness_names_its_option() {
+    let fields: [(&str, OptionalField); 2] = [
+        ("options.smoothness", |o| &mut o.smoothness),
+        ("options.search_smoothness", |o| &mut o.search_smoothness),
+    ];
+    rejects_each_value(fields, &[-0.001, f64::NAN, f64::INFINITY], &[]).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

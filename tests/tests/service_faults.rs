@@ -46,6 +46,8 @@ fn options() -> pb::JobOptions {
         rescue: None,
         untracked_search: None,
         smoothness: None,
+        search_smoothness: None,
+        result_smoothness: Vec::new(),
     }
 }
 

@@ -12,7 +12,6 @@ use clothfit_proto::worker_server::{Worker, WorkerServer};
 use clothfit_proto::{self as pb, scene_id};
 use tokio::net::TcpListener;
 use tokio::sync::Semaphore;
-use tokio_stream::wrappers::TcpListenerStream;
 use tonic::{Request, Response, Status};
 use tracing::{debug, info, info_span, Instrument, Span};
 
@@ -324,7 +323,7 @@ pub async fn serve(
                     .max_encoding_message_size(limit),
             ),
         )
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+        .serve_with_incoming_shutdown(clothfit_proto::nodelay_incoming(listener), shutdown)
         .await;
     if let Some(r) = registration {
         r.abort();

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clothfit_cloth::dynamics::Substeps;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{ClothGrid, Fabric, Pose};
@@ -32,7 +32,7 @@ struct Variant {
 /// comparison on the 20×20 clip measures.
 const SILHOUETTE_PULL_RATE: f64 = 1600.0;
 
-/// The weight of the driven points' squared acceleration in the "smoothness" variant: the
+/// The weight of the driven points' squared acceleration in the "smoothness" variants: the
 /// weight the README's comparison over five seeds measures.
 const SMOOTHNESS: f64 = 10.0;
 
@@ -103,6 +103,10 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
     }
     let setup = Setup::new(args)?;
     let (data, base) = (&setup.data, &setup.config);
+    let smooth = InnerConfig {
+        smoothness: SMOOTHNESS,
+        ..base.inner.clone()
+    };
     let variants = [
         Variant {
             name: "default",
@@ -228,10 +232,26 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         Variant {
             name: "smoothness",
             config: FitConfig {
-                inner: InnerConfig {
-                    smoothness: SMOOTHNESS,
-                    ..base.inner.clone()
-                },
+                inner: smooth.clone(),
+                result_smoothness: Vec::new(),
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
+            name: "smoothed final fits",
+            config: FitConfig {
+                inner: smooth,
+                search_smoothness: Some(0.0),
+                result_smoothness: Vec::new(),
+                ..base.clone()
+            },
+            pull: None,
+        },
+        Variant {
+            name: "final fits unsmoothed",
+            config: FitConfig {
+                result_smoothness: Vec::new(),
                 ..base.clone()
             },
             pull: None,
@@ -245,10 +265,20 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             }),
         },
     ];
+    if let Some(unknown) = (args.variants.iter()).find(|n| !variants.iter().any(|v| v.name == **n))
+    {
+        let names: Vec<&str> = variants.iter().map(|v| v.name).collect();
+        bail!(
+            "--variants: no variant {unknown:?}; they are {}",
+            names.join(", ")
+        );
+    }
     let selected: Vec<&Variant> = if args.quick {
         variants.iter().take(1).collect()
     } else {
-        variants.iter().collect()
+        (variants.iter())
+            .filter(|v| args.variants.is_empty() || args.variants.iter().any(|n| n == v.name))
+            .collect()
     };
     println!(
         "lift-corner {n}×{n}, {} frames, {} threads, ≤ {} fabric candidates",

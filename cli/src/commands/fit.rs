@@ -44,6 +44,8 @@ pub fn run(args: &FitArgs) -> Result<()> {
             rescue: args.rescue.then_some(true),
             untracked_search: args.untracked_search.then_some(true),
             smoothness: args.smoothness,
+            search_smoothness: args.search_smoothness,
+            result_smoothness: args.result_smoothness.clone(),
         },
     )?;
     let result = runtime()?.block_on(async {

@@ -104,6 +104,8 @@ pub fn submit(args: &SubmitArgs) -> Result<()> {
             rescue: args.rescue.then_some(true),
             untracked_search: args.untracked_search.then_some(true),
             smoothness: args.smoothness,
+            search_smoothness: args.search_smoothness,
+            result_smoothness: args.result_smoothness.clone(),
         },
     )?;
     runtime()?.block_on(async {
@@ -345,6 +347,11 @@ pub struct LocalCluster {
 impl LocalCluster {
     /// Starts a coordinator and `workers` one-thread workers registered with it.
     pub async fn start(workers: usize) -> Result<LocalCluster> {
+        Self::start_with(workers, &CoordinatorOptions::default()).await
+    }
+
+    /// As `start`, the coordinator with `options`.
+    pub async fn start_with(workers: usize, options: &CoordinatorOptions) -> Result<LocalCluster> {
         let (stop, stopped) = tokio::sync::watch::channel(false);
         let until_stopped = move || {
             let mut stopped = stopped.clone();
@@ -352,8 +359,7 @@ impl LocalCluster {
                 let _ = stopped.wait_for(|s| *s).await;
             }
         };
-        let service = CoordinatorService::start(&CoordinatorOptions::default())
-            .context("starting the coordinator")?;
+        let service = CoordinatorService::start(options).context("starting the coordinator")?;
         let pool = service.pool().clone();
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
         let url = format!("http://{}", listener.local_addr()?);

@@ -2,6 +2,8 @@ use crate::apps::AppsConfig;
 
 /// Default [`FitConfig::lookaheads`].
 const DEFAULT_LOOKAHEADS: [f64; 4] = [0.5, 1.0, 2.0, 3.0];
+/// Default [`FitConfig::result_smoothness`].
+const DEFAULT_RESULT_SMOOTHNESS: [f64; 2] = [0.0, 10.0];
 
 /// Settings of the two-layer fit. Plain data with defaults that suit the lift-corner scenes.
 #[derive(Clone, Debug, PartialEq)]
@@ -37,6 +39,11 @@ pub struct FitConfig {
     /// best fit, at `InnerConfig::lookahead`, which competes too. Default 0.5, 1, 2, 3;
     /// empty: `InnerConfig::lookahead` alone.
     pub lookaheads: Vec<f64>,
+    /// The smoothness weights of the fits over every frame, each run with every weight of
+    /// `lookaheads`, the fit with the lowest error kept; empty: `InnerConfig::smoothness`
+    /// alone. The penalty helps some clips' fits follow the cloth and costs others theirs,
+    /// and the lowest error tells which (see the README). Default 0 and 10.
+    pub result_smoothness: Vec<f64>,
     /// The outer search (its candidates, pilot and each stage's fits) simulates the cloth
     /// with at most this many particles along a side ([`Trial::coarse`]); the fits over
     /// every frame that give the result, and their look-aheads, use the scene's grid, from
@@ -53,6 +60,12 @@ pub struct FitConfig {
     /// `InnerConfig::tolerance`. A candidate only has to rank fabrics, which a coarser motion
     /// does nearly as well for fewer trials. Default `None`.
     pub search_tolerance: Option<f64>,
+    /// Smoothness weight of the frame searches of the outer search's trials, when not
+    /// `InnerConfig::smoothness`; the fits over every frame follow `result_smoothness`. A
+    /// penalty that keeps a driven point on a smooth path helps the fits that give the result
+    /// follow the cloth, but in the search it also moves which fabric ranks best (see the
+    /// README). Default `None`.
+    pub search_smoothness: Option<f64>,
     /// Run the fits over every frame (one per weight of `lookaheads`) side by side, frame by
     /// frame, and after each frame let a fit that lost the cloth (frame error above
     /// [`FitConfig::lost_error`]) go on from the best of those that follow it
@@ -115,6 +128,16 @@ impl FitConfig {
             vec![self.inner.lookahead]
         } else {
             self.lookaheads.clone()
+        }
+    }
+
+    /// The smoothness weights of the fits over every frame: `result_smoothness`, or the frame
+    /// searches' own weight when there are none.
+    pub fn final_smoothness(&self) -> Vec<f64> {
+        if self.result_smoothness.is_empty() {
+            vec![self.inner.smoothness]
+        } else {
+            self.result_smoothness.clone()
         }
     }
 
@@ -212,8 +235,10 @@ impl Default for FitConfig {
             frames: None,
             continuation: Some(Continuation::default()),
             lookaheads: DEFAULT_LOOKAHEADS.to_vec(),
+            result_smoothness: DEFAULT_RESULT_SMOOTHNESS.to_vec(),
             search_resolution: None,
             search_tolerance: None,
+            search_smoothness: None,
             rescue: false,
             untracked_search: false,
         }

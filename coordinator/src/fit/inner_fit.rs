@@ -82,10 +82,12 @@ pub async fn fit_frames_with(
         abandon_above,
         lookahead,
         tolerance,
+        smoothness,
         ..
     } = *trial;
     let config = InnerConfig {
         tolerance: tolerance.unwrap_or(config.tolerance),
+        smoothness: smoothness.unwrap_or(config.smoothness),
         ..config.clone()
     };
     let start = ClothState::at_rest(scene.grid.flat_positions(&pose));

@@ -31,6 +31,9 @@ pub struct Trial {
     pub lookahead: Option<f64>,
     /// The step tolerance of each frame search, m, when not `InnerConfig::tolerance`.
     pub tolerance: Option<f64>,
+    /// The weight of each frame search's smoothness penalty, when not
+    /// `InnerConfig::smoothness`.
+    pub smoothness: Option<f64>,
     /// Simulate the scene's cloth with at most this many particles along a side
     /// ([`Scene::coarsened`]); `None`, or a grid no larger already: the scene's own grid.
     pub coarse: Option<u32>,
@@ -65,6 +68,7 @@ impl Trial {
             guide: None,
             lookahead: None,
             tolerance: None,
+            smoothness: None,
             coarse: None,
             chains: None,
             untracked: false,

@@ -122,10 +122,11 @@ async fn fit_async(
         info!("the outer search runs without the tracks");
     }
     let refit = coarse.is_some() || untracked;
-    let tolerance = config.search_tolerance;
+    let (tolerance, smoothness) = (config.search_tolerance, config.search_smoothness);
     let search = SearchTrials {
         coarse,
         tolerance,
+        smoothness,
         untracked,
     };
     let (searched, ranking) = (|t| search.searched(t), |t| search.ranking(t));
@@ -284,17 +285,18 @@ async fn fit_async(
         }
         if stage_frames == frames {
             // The search's best is the fit with the search's own look-ahead, unless the
-            // search ran at another tolerance; the others start from the same guide.
+            // search ran at another tolerance or smoothness; the others start from the same
+            // guide.
             let trial = Trial {
                 guide: stage_guide,
                 ..Trial::new(fabric, pose, frames)
             };
-            let known = tolerance
-                .is_none_or(|t| t == config.inner.tolerance)
-                .then_some((config.inner.lookahead, outcome));
+            let known = (tolerance.is_none_or(|t| t == config.inner.tolerance)
+                && smoothness.is_none_or(|w| w == config.inner.smoothness))
+            .then_some((config.inner.lookahead, outcome));
             let (outcome, evaluations) = best_lookahead(runner, trial, config, known).await;
             inner_evaluations += evaluations;
-            best = Some((fabric, outcome));
+            best = lowest_whole(best, (fabric, outcome));
             break;
         }
         info!(
@@ -314,7 +316,7 @@ async fn fit_async(
                 .guide
                 .then(|| followed_motion(&whole, config.lost_error()));
         }
-        best = Some((fabric, whole));
+        best = lowest_whole(best, (fabric, whole));
         match next {
             Some(n) => stage_frames = n,
             None => break,
@@ -360,6 +362,26 @@ async fn fit_async(
     })
 }
 
+/// The fit over every frame of `later`, unless `kept`, an earlier stage's, scores lower: both
+/// fit the same frames on the same cameras, and a later stage's fabric, fitted to more frames,
+/// may still lose the cloth where an earlier one's fit followed it.
+fn lowest_whole(
+    kept: Option<(Fabric, TrialOutcome)>,
+    later: (Fabric, TrialOutcome),
+) -> Option<(Fabric, TrialOutcome)> {
+    match kept {
+        Some(kept) if ranked(&kept.1, &later.1).is_lt() => {
+            info!(
+                kept = kept.1.total_error,
+                later = later.1.total_error,
+                "an earlier stage's fit over every frame scores lower and is kept"
+            );
+            Some(kept)
+        }
+        _ => Some(later),
+    }
+}
+
 /// [`best_lookahead`] of `trial` (over every frame) started from `from`'s motion as far as it
 /// followed the cloth, when guides are on; a fit that failed with every weight is no fit.
 async fn fit_every_frame(
@@ -381,11 +403,13 @@ async fn fit_every_frame(
     }
 }
 
-/// The inner fit of `trial` with each of `config.lookaheads` as its look-ahead weight, all at
-/// once, keeping the one with the lowest total error (the first of equals), and the
-/// simulations run. `known` is the fit with one of the weights, already run: a fit whose
-/// running error passes its total cannot be kept, so it stops there. Which frames a
-/// frame-by-frame fit of a swing loses is chaotic in that weight, and a fit that lost the
+/// The inner fit of `trial` with each of `config.lookaheads` as its look-ahead weight and each
+/// of `config.final_smoothness()` as its smoothness, keeping the one with the lowest total
+/// error (the first of equals), and the simulations run. The look-ahead weights of one
+/// smoothness run at once, one smoothness after the other: a fit whose running error passes
+/// the lowest total so far cannot be kept, so it stops there. `known` is the fit with one of
+/// the look-ahead weights and the frame searches' own smoothness, already run. Which frames a
+/// frame-by-frame fit of a swing loses is chaotic in both weights, and a fit that lost the
 /// cloth scores far worse on the fit cameras than one that followed it.
 async fn best_lookahead(
     runner: &impl TrialRunner,
@@ -393,56 +417,79 @@ async fn best_lookahead(
     config: &FitConfig,
     known: Option<(f64, TrialOutcome)>,
 ) -> (TrialOutcome, u64) {
-    let weights = config.final_lookaheads();
-    let bound = known
-        .as_ref()
-        .filter(|(_, o)| o.failure.is_none() && o.abandoned_at.is_none())
-        .map(|(_, o)| o.total_error);
-    let weights: Vec<f64> = weights
+    // The frame searches' own smoothness travels as unset, so that their trials stay as
+    // they were before smoothness weights of their own.
+    let own = config.inner.smoothness;
+    let smoothness = |s: f64| (s != own).then_some(s);
+    let known_weight = known.as_ref().map(|(w, _)| *w);
+    // Each fit with its weights; a look-ahead of `None` for chains, whose inner fit logs the
+    // weight it kept.
+    let mut fits: Vec<_> = known
+        .map(|(w, o)| ((Some(w), own), o))
         .into_iter()
-        .filter(|&w| known.as_ref().is_none_or(|(k, _)| *k != w))
         .collect();
-    // Each fit with its weight; `None` for chains, whose inner fit logs the weight it kept.
-    let ran: Vec<(Option<f64>, TrialOutcome)> = if config.rescue && !weights.is_empty() {
+    let mut evaluations = 0;
+    for s in config.final_smoothness() {
+        let weights: Vec<f64> = (config.final_lookaheads().into_iter())
+            .filter(|&w| known_weight.is_none_or(|k| (k, own) != (w, s)))
+            .collect();
         let trial = Trial {
-            chains: Some(Chains {
-                lookaheads: weights.clone(),
-                lost_error: config.lost_error(),
-            }),
-            abandon_above: bound,
-            ..trial
+            smoothness: smoothness(s),
+            abandon_above: lowest_complete(fits.iter().map(|(_, o)| o)),
+            ..trial.clone()
         };
-        vec![(None, runner.run(trial).await)]
-    } else {
-        let runs = weights.iter().map(|&w| {
+        let runs: Vec<_> = if config.rescue && !weights.is_empty() {
             let trial = Trial {
-                lookahead: Some(w),
-                abandon_above: bound,
-                ..trial.clone()
+                chains: Some(Chains {
+                    lookaheads: weights,
+                    lost_error: config.lost_error(),
+                }),
+                ..trial
             };
-            async move { (Some(w), runner.run(trial).await) }
-        });
-        futures::future::join_all(runs).await
-    };
-    let evaluations = ran.iter().map(|(_, o)| o.evaluations).sum();
-    let known = known.map(|(w, o)| (Some(w), o));
-    let fits: Vec<(Option<f64>, TrialOutcome)> = known.into_iter().chain(ran).collect();
-    for (w, o) in &fits {
+            vec![((None, s), trial)]
+        } else {
+            (weights.into_iter())
+                .map(|w| {
+                    let trial = Trial {
+                        lookahead: Some(w),
+                        ..trial.clone()
+                    };
+                    ((Some(w), s), trial)
+                })
+                .collect()
+        };
+        let runs = runs
+            .into_iter()
+            .map(|(weights, trial)| async move { (weights, runner.run(trial).await) });
+        let ran = futures::future::join_all(runs).await;
+        evaluations += ran.iter().map(|(_, o)| o.evaluations).sum::<u64>();
+        fits.extend(ran);
+    }
+    for ((w, s), o) in &fits {
         info!(
             lookahead = ?w,
+            smoothness = s,
             total_error = o.total_error,
             "inner fit over every frame"
         );
     }
-    let (weight, best) = fits
+    let ((weight, smoothness), best) = fits
         .into_iter()
         .min_by(|a, b| ranked(&a.1, &b.1))
         .expect("at least one look-ahead weight");
     info!(
         lookahead = ?weight,
+        smoothness,
         "kept the inner fit with the lowest error"
     );
     (best, evaluations)
+}
+
+/// The lowest total error of the fits that ran to the end.
+fn lowest_complete<'a>(fits: impl Iterator<Item = &'a TrialOutcome>) -> Option<f64> {
+    fits.filter(|o| o.failure.is_none() && o.abandoned_at.is_none())
+        .map(|o| o.total_error)
+        .min_by(f64::total_cmp)
 }
 
 /// Orders fits of the same frames, best first: by total error, a fit cut short (cancelled)
@@ -543,6 +590,8 @@ struct SearchTrials {
     coarse: Option<u32>,
     /// `Trial::tolerance` of the trials that rank fabrics (`FitConfig::search_tolerance`).
     tolerance: Option<f64>,
+    /// `Trial::smoothness` of the trials that rank fabrics (`FitConfig::search_smoothness`).
+    smoothness: Option<f64>,
     /// `Trial::untracked` of every search trial (`FitConfig::untracked_search`).
     untracked: bool,
 }
@@ -561,6 +610,7 @@ impl SearchTrials {
     fn ranking(self, trial: Trial) -> Trial {
         Trial {
             tolerance: self.tolerance,
+            smoothness: self.smoothness,
             ..self.searched(trial)
         }
     }
@@ -684,7 +734,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fit::Continuation;
+    use crate::fit::{Continuation, InnerConfig};
     use clothfit_cloth::math::Vec3;
     use clothfit_cloth::model::FabricParam;
     use futures::FutureExt;
@@ -767,6 +817,15 @@ mod tests {
         outcome
     }
 
+    /// The default fit with the fits over every frame at the frame searches' smoothness alone,
+    /// for the tests of what the look-ahead weights and the search's settings do.
+    fn one_smoothness() -> FitConfig {
+        FitConfig {
+            result_smoothness: Vec::new(),
+            ..FitConfig::default()
+        }
+    }
+
     /// The fit by a [`Recorded`] stand-in, and the trials it ran.
     fn recorded_fit(config: FitConfig) -> (FitOutcome, Vec<(Trial, TrialOutcome)>) {
         let runner = Recorded {
@@ -804,7 +863,7 @@ mod tests {
             let (outcome, trials) = recorded_fit(FitConfig {
                 guide,
                 continuation: None,
-                ..FitConfig::default()
+                ..one_smoothness()
             });
             assert!(trials.len() > 10, "{} trials", trials.len());
             // The first trial is the start fabric's, unguided: with guides, a pilot outside
@@ -872,7 +931,7 @@ mod tests {
             };
             let config = FitConfig {
                 continuation,
-                ..FitConfig::default()
+                ..one_smoothness()
             };
             let outcome = fit_by(&runner, config);
             let trials = runner.trials.into_inner().unwrap();
@@ -922,7 +981,7 @@ mod tests {
             let (outcome, trials) = recorded_fit(FitConfig {
                 continuation,
                 rescue: true,
-                ..FitConfig::default()
+                ..one_smoothness()
             });
             let chained: Vec<_> = trials.iter().filter(|(t, _)| t.chains.is_some()).collect();
             let (last, last_outcome) = trials.last().expect("trials ran");
@@ -951,7 +1010,7 @@ mod tests {
             let (outcome, trials) = recorded_fit(FitConfig {
                 continuation,
                 search_resolution: Some(3),
-                ..FitConfig::default()
+                ..one_smoothness()
             });
             // The last trials are the result's fits, one per look-ahead weight, on the
             // scene's 4 × 4 grid; every trial before them, the search's, on a 3 × 3 one.
@@ -993,39 +1052,72 @@ mod tests {
         assert_eq!(untracked.best.frame_errors, outcome.best.frame_errors);
     }
 
+    /// The pilot and the candidates run at the search's own tolerance or smoothness; the fits
+    /// over every frame, one per look-ahead weight, at the frame searches' own, and the
+    /// search's best fit does not stand in for its weight's.
     #[test]
-    fn the_search_ranks_fabrics_at_its_own_tolerance_and_the_result_at_the_frames() {
-        for continuation in [None, Some(Continuation::default())] {
-            let (outcome, trials) = recorded_fit(FitConfig {
-                continuation,
-                search_tolerance: Some(0.004),
-                ..FitConfig::default()
+    fn the_search_ranks_fabrics_at_its_own_settings_and_the_result_at_the_frames() {
+        type Own = fn(&Trial) -> Option<f64>;
+        let smooth = InnerConfig {
+            smoothness: 10.0,
+            ..InnerConfig::default()
+        };
+        let cases: [(FitConfig, FitConfig, Own, f64); 2] = [
+            (
+                FitConfig {
+                    search_tolerance: Some(0.004),
+                    ..one_smoothness()
+                },
+                FitConfig {
+                    search_tolerance: Some(FitConfig::default().inner.tolerance),
+                    ..one_smoothness()
+                },
+                |t| t.tolerance,
+                0.004,
+            ),
+            (
+                FitConfig {
+                    search_smoothness: Some(0.0),
+                    inner: smooth.clone(),
+                    ..one_smoothness()
+                },
+                FitConfig {
+                    search_smoothness: Some(smooth.smoothness),
+                    inner: smooth,
+                    ..one_smoothness()
+                },
+                |t| t.smoothness,
+                0.0,
+            ),
+        ];
+        for (config, same, own, value) in cases {
+            for continuation in [None, Some(Continuation::default())] {
+                let (outcome, trials) = recorded_fit(FitConfig {
+                    continuation,
+                    ..config.clone()
+                });
+                let (fits, search): (Vec<_>, Vec<_>) =
+                    trials.iter().partition(|(t, _)| t.lookahead.is_some());
+                assert!(search.len() > 10, "{} search trials", search.len());
+                assert!(search.iter().all(|(t, _)| own(t) == Some(value)));
+                assert!(fits.iter().all(|(t, _)| own(t).is_none()));
+                let weights: Vec<f64> = fits.iter().filter_map(|(t, _)| t.lookahead).collect();
+                assert!(
+                    weights.ends_with(&FitConfig::default().lookaheads),
+                    "{weights:?}"
+                );
+                assert!(fits
+                    .iter()
+                    .any(|(_, o)| o.frame_errors == outcome.best.frame_errors));
+            }
+            // At the frame searches' own value, the search's best fit stands in again.
+            let (_, trials) = recorded_fit(FitConfig {
+                continuation: None,
+                ..same
             });
-            // The pilot and the candidates run at the search's tolerance; the fits over every
-            // frame, one per look-ahead weight, at the frame searches' own, and the search's
-            // best fit does not stand in for its weight's.
-            let (fits, search): (Vec<_>, Vec<_>) =
-                trials.iter().partition(|(t, _)| t.lookahead.is_some());
-            assert!(search.len() > 10, "{} search trials", search.len());
-            assert!(search.iter().all(|(t, _)| t.tolerance == Some(0.004)));
-            assert!(fits.iter().all(|(t, _)| t.tolerance.is_none()));
-            let weights: Vec<f64> = fits.iter().filter_map(|(t, _)| t.lookahead).collect();
-            assert!(
-                weights.ends_with(&FitConfig::default().lookaheads),
-                "{weights:?}"
-            );
-            assert!(fits
-                .iter()
-                .any(|(_, o)| o.frame_errors == outcome.best.frame_errors));
+            let weights: Vec<f64> = trials.iter().filter_map(|(t, _)| t.lookahead).collect();
+            assert_eq!(weights, [1.0, 2.0, 3.0]);
         }
-        // At the frame searches' own tolerance, the search's best fit stands in again.
-        let (_, trials) = recorded_fit(FitConfig {
-            continuation: None,
-            search_tolerance: Some(FitConfig::default().inner.tolerance),
-            ..FitConfig::default()
-        });
-        let weights: Vec<f64> = trials.iter().filter_map(|(t, _)| t.lookahead).collect();
-        assert_eq!(weights, [1.0, 2.0, 3.0]);
     }
 
     #[test]
@@ -1043,6 +1135,107 @@ mod tests {
         let whole = fit_with(None);
         let stretch = whole.fabric.get(FabricParam::Stretch);
         assert!(stretch > 1600.0, "stretch {stretch}");
+    }
+
+    /// Scores the first stage's fits over every frame (the first `weights` trials over every
+    /// frame) as following every frame, and every later trial over every frame as worse.
+    struct FirstWholeBest {
+        runner: LostTail,
+        whole: std::sync::atomic::AtomicUsize,
+        weights: usize,
+    }
+
+    impl TrialRunner for FirstWholeBest {
+        fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
+            let mut outcome = (self.runner.run(trial.clone()))
+                .now_or_never()
+                .expect("the stand-in answers at once");
+            if trial.frames == FRAMES {
+                let first = self.whole.fetch_add(1, Ordering::Relaxed) < self.weights;
+                let error = if first { 0.001 } else { 0.002 };
+                outcome.frame_errors = vec![error; FRAMES as usize];
+                outcome.total_error = error * f64::from(FRAMES);
+            }
+            std::future::ready(outcome)
+        }
+    }
+
+    #[test]
+    fn an_earlier_stages_fit_over_every_frame_that_scores_lower_is_kept() {
+        let runner = FirstWholeBest {
+            runner: lost_tail(),
+            whole: Default::default(),
+            weights: FitConfig::default().lookaheads.len(),
+        };
+        let outcome = fit_by(&runner, FitConfig::default());
+        let whole = runner.whole.into_inner();
+        assert!(
+            whole > FitConfig::default().lookaheads.len(),
+            "a second stage ran: {whole} trials over every frame"
+        );
+        assert_eq!(outcome.best.frame_errors, vec![0.001; FRAMES as usize]);
+    }
+
+    /// Scales the errors of the fits over every frame: by 0.8 without smoothness and with
+    /// look-ahead 3, by 0.5 with smoothness 10 and look-ahead 2.
+    struct SmoothedTwoBest(Recorded);
+
+    impl TrialRunner for SmoothedTwoBest {
+        fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
+            let scale = match (trial.smoothness, trial.lookahead) {
+                (None, Some(3.0)) => 0.8,
+                (Some(10.0), Some(2.0)) => 0.5,
+                _ => 1.0,
+            };
+            let mut outcome = (self.0.run(trial))
+                .now_or_never()
+                .expect("the stand-in answers at once");
+            outcome.frame_errors.iter_mut().for_each(|e| *e *= scale);
+            outcome.total_error *= scale;
+            std::future::ready(outcome)
+        }
+    }
+
+    #[test]
+    fn the_fits_over_every_frame_run_each_smoothness_with_each_look_ahead() {
+        let runner = SmoothedTwoBest(Recorded {
+            runner: lost_tail(),
+            trials: Mutex::new(Vec::new()),
+        });
+        let config = FitConfig {
+            continuation: None,
+            result_smoothness: vec![0.0, 10.0],
+            ..FitConfig::default()
+        };
+        let outcome = fit_by(&runner, config);
+        let trials = runner.0.trials.into_inner().unwrap();
+        let fits: Vec<(Option<f64>, Option<f64>)> = trials
+            .iter()
+            .filter(|(t, _)| t.lookahead.is_some())
+            .map(|(t, _)| (t.lookahead, t.smoothness))
+            .collect();
+        // The search's own fit stands in for look-ahead 0.5 without smoothness.
+        let mut expected: Vec<_> = [1.0, 2.0, 3.0].map(|w| (Some(w), None)).to_vec();
+        expected.extend([0.5, 1.0, 2.0, 3.0].map(|w| (Some(w), Some(10.0))));
+        assert_eq!(fits, expected);
+        let fit = |smoothness, lookahead| {
+            trials
+                .iter()
+                .find(|(t, _)| t.smoothness == smoothness && t.lookahead == Some(lookahead))
+                .expect("the fit ran")
+        };
+        let halved: Vec<f64> = (fit(Some(10.0), 2.0).1.frame_errors.iter())
+            .map(|e| e * 0.5)
+            .collect();
+        assert_eq!(outcome.best.frame_errors, halved);
+        // The unsmoothed fits are bounded by the search's own fit, the smoothed ones, which
+        // run after them, by the lowest of those: the fit with look-ahead 3.
+        let (unsmoothed, unscaled) = fit(None, 1.0);
+        assert_eq!(unsmoothed.abandon_above, Some(unscaled.total_error));
+        let lowest = fit(None, 3.0).1.total_error * 0.8;
+        for w in [0.5, 1.0, 2.0, 3.0] {
+            assert_eq!(fit(Some(10.0), w).0.abandon_above, Some(lowest));
+        }
     }
 
     #[test]

@@ -1,5 +1,5 @@
 //! The pool of registered workers: queues every job's candidates, hands them to workers with
-//! free threads (round-robin between jobs, so concurrent jobs share the workers fairly), and
+//! room (round-robin between jobs, so concurrent jobs share the workers fairly), and
 //! moves a candidate to another worker when its worker fails, misses its deadline or stops
 //! sending heartbeats. No candidate is lost: it stays queued or running until a worker answers
 //! it or its job gives it up.
@@ -33,6 +33,11 @@ pub struct DispatchConfig {
     pub max_message_bytes: usize,
     /// How workers are reached: TLS (then only https:// workers may register) and the token.
     pub worker_security: ClientSecurity,
+    /// Candidates a worker that runs only frame steps is sent beyond its threads. A step takes
+    /// milliseconds, the round trip between two a good part of one: a step waiting in the
+    /// worker's own queue starts the moment a thread is free. A whole trial may wait there
+    /// too, behind a step, but nothing waits behind a whole trial, which takes minutes.
+    pub queued_steps: usize,
 }
 
 impl Default for DispatchConfig {
@@ -43,6 +48,7 @@ impl Default for DispatchConfig {
             eval_deadline: Duration::from_secs(900),
             max_message_bytes: 256 << 20,
             worker_security: ClientSecurity::default(),
+            queued_steps: 1,
         }
     }
 }
@@ -77,6 +83,22 @@ struct WorkerEntry {
 /// Start-state ids remembered per worker.
 const STATES_PER_WORKER: usize = 4096;
 
+impl WorkerEntry {
+    /// Candidates it can take now: its free threads, and `queued_steps` more while it runs
+    /// only frame steps.
+    fn room(&self, queued_steps: usize) -> usize {
+        let steps_only = self.running.values().all(|(t, _)| is_step(t));
+        let capacity = self.threads + if steps_only { queued_steps } else { 0 };
+        capacity.saturating_sub(self.running.len())
+    }
+}
+
+/// Whether every candidate of the ticket is a frame step.
+fn is_step(ticket: &Ticket) -> bool {
+    let candidates = &ticket.request.candidates;
+    !candidates.is_empty() && candidates.iter().all(|c| c.step.is_some())
+}
+
 /// Totals over every candidate a worker answered, for overhead accounting.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct DispatchStats {
@@ -107,6 +129,7 @@ pub struct WorkerInfo {
     pub name: String,
     pub url: String,
     pub threads: usize,
+    /// Candidates sent and not yet answered, a frame step waiting for a thread among them.
     pub running: usize,
 }
 
@@ -349,16 +372,10 @@ impl Dispatcher {
         self.pump(&mut state);
     }
 
-    /// Starts queued candidates on workers with free threads.
+    /// Starts queued candidates on workers with room.
     fn pump(&self, state: &mut State) {
         loop {
-            let Some(worker_id) = state
-                .workers
-                .iter()
-                .filter(|(_, w)| w.running.len() < w.threads)
-                .max_by_key(|(_, w)| w.threads - w.running.len())
-                .map(|(id, _)| id.clone())
-            else {
+            let Some(worker_id) = roomiest(state, self.config.queued_steps) else {
                 return;
             };
             let Some(mut ticket) = next_ticket(state) else {
@@ -559,6 +576,17 @@ fn code_name(code: Code) -> String {
     format!("{code:?}")
 }
 
+/// The worker with the most room, if any has some.
+fn roomiest(state: &State, queued_steps: usize) -> Option<String> {
+    state
+        .workers
+        .iter()
+        .map(|(id, w)| (id, w.room(queued_steps)))
+        .filter(|&(_, room)| room > 0)
+        .max_by_key(|&(_, room)| room)
+        .map(|(id, _)| id.clone())
+}
+
 /// The next candidate, round-robin over the jobs that have one queued.
 fn next_ticket(state: &mut State) -> Option<Ticket> {
     use std::ops::Bound::{Excluded, Unbounded};
@@ -725,6 +753,94 @@ mod tests {
         let _submission = tracing::info_span!("the call before")
             .in_scope(|| pool.submit("a", pb::EvaluateRequest::default()));
         assert_eq!(*seen.lock().unwrap_or_else(|p| p.into_inner()), [true]);
+    }
+
+    /// A registered worker with `threads` threads and nothing running, at no address.
+    fn idle_worker(threads: usize) -> WorkerEntry {
+        let security = ClientSecurity::default();
+        let url = "http://127.0.0.1:9";
+        let endpoint = security.endpoint(url).expect("a valid URL");
+        WorkerEntry {
+            name: "idle".into(),
+            url: url.into(),
+            client: WorkerClient::new(security.intercept(endpoint.connect_lazy())),
+            threads,
+            running: HashMap::new(),
+            loaded: HashSet::new(),
+            states: LruCache::new(std::num::NonZeroUsize::MIN),
+            last_seen: Instant::now(),
+        }
+    }
+
+    /// Places queued candidates until no worker has room, marking each as running; returns
+    /// the ids placed.
+    fn place_all(state: &mut State, queued_steps: usize) -> Vec<u64> {
+        let mut placed = Vec::new();
+        while let Some(worker) = roomiest(state, queued_steps) {
+            let Some(ticket) = next_ticket(state) else {
+                break;
+            };
+            placed.push(ticket.id);
+            let never = tokio::spawn(std::future::pending::<()>()).abort_handle();
+            if let Some(w) = state.workers.get_mut(&worker) {
+                w.running.insert(ticket.id, (ticket, never));
+            }
+        }
+        placed
+    }
+
+    #[tokio::test]
+    async fn a_worker_running_frame_steps_takes_one_more_but_nothing_waits_behind_a_whole_trial() {
+        let step = || pb::EvaluateRequest {
+            candidates: vec![pb::Candidate {
+                step: Some(pb::FrameStep::default()),
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        let whole = || pb::EvaluateRequest {
+            candidates: vec![pb::Candidate::default()],
+            ..Default::default()
+        };
+        let mut state = State::default();
+        state.workers.insert("w".into(), idle_worker(1));
+        let mut waiting = Vec::new();
+        let mut queue = |state: &mut State, id: u64, request: pb::EvaluateRequest| {
+            let (mut t, r) = ticket(id, "a");
+            t.request = Arc::new(request);
+            state.queues.entry("a".into()).or_default().push_back(t);
+            waiting.push(r);
+        };
+        for id in 1..=3 {
+            queue(&mut state, id, step());
+        }
+        // Its thread takes one step and its own queue the next.
+        assert_eq!(place_all(&mut state, 1), [1, 2]);
+        let answer = |state: &mut State, id: u64| {
+            state
+                .workers
+                .get_mut("w")
+                .and_then(|w| w.running.remove(&id))
+        };
+        answer(&mut state, 1);
+        queue(&mut state, 4, whole());
+        queue(&mut state, 5, whole());
+        // A whole trial may wait behind a step, but nothing waits behind a whole trial.
+        assert_eq!(place_all(&mut state, 1), [3]);
+        answer(&mut state, 2);
+        assert_eq!(place_all(&mut state, 1), [4]);
+        answer(&mut state, 3);
+        assert_eq!(place_all(&mut state, 1), Vec::<u64>::new());
+        answer(&mut state, 4);
+        assert_eq!(place_all(&mut state, 1), [5]);
+        // Without queued steps a worker takes only what its threads run.
+        let mut state = State::default();
+        state.workers.insert("w".into(), idle_worker(2));
+        for id in 1..=3 {
+            queue(&mut state, id, step());
+        }
+        assert_eq!(place_all(&mut state, 0), [1, 2]);
+        assert_eq!(place_all(&mut state, 1), [3]);
     }
 
     #[test]

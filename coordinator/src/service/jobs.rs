@@ -455,7 +455,8 @@ pub fn state_name(state: i32) -> &'static str {
     }
 }
 
-/// Most look-ahead weights a job may ask for: each is a whole inner fit.
+/// Most look-ahead (or result smoothness) weights a job may ask for: each is a whole inner
+/// fit.
 const MAX_LOOKAHEADS: usize = 8;
 
 fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
@@ -471,15 +472,20 @@ fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
             "options.max_evaluations: must be >= 1",
         ));
     }
-    if o.lookaheads.len() > MAX_LOOKAHEADS {
-        return Err(Status::invalid_argument(format!(
-            "options.lookaheads: at most {MAX_LOOKAHEADS}, got {}",
-            o.lookaheads.len()
-        )));
-    }
-    for (k, &w) in o.lookaheads.iter().enumerate() {
-        wire::non_negative(w, &format!("options.lookaheads[{k}]"))
-            .map_err(|e| Status::invalid_argument(e.to_string()))?;
+    for (name, weights) in [
+        ("lookaheads", &o.lookaheads),
+        ("result_smoothness", &o.result_smoothness),
+    ] {
+        if weights.len() > MAX_LOOKAHEADS {
+            return Err(Status::invalid_argument(format!(
+                "options.{name}: at most {MAX_LOOKAHEADS}, got {}",
+                weights.len()
+            )));
+        }
+        for (k, &w) in weights.iter().enumerate() {
+            wire::non_negative(w, &format!("options.{name}[{k}]"))
+                .map_err(|e| Status::invalid_argument(e.to_string()))?;
+        }
     }
     for (name, t) in [
         ("frame_tolerance", o.frame_tolerance),
@@ -491,9 +497,13 @@ fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
             )));
         }
     }
-    if let Some(w) = o.smoothness {
-        wire::non_negative(w, "options.smoothness")
-            .map_err(|e| Status::invalid_argument(e.to_string()))?;
+    for (name, w) in [
+        ("options.smoothness", o.smoothness),
+        ("options.search_smoothness", o.search_smoothness),
+    ] {
+        if let Some(w) = w {
+            wire::non_negative(w, name).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        }
     }
     if o.search_resolution == Some(1) {
         return Err(Status::invalid_argument(
@@ -533,6 +543,12 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if !o.lookaheads.is_empty() {
         config.lookaheads.clone_from(&o.lookaheads);
     }
+    // A smoothness weight asked for alone holds for every frame search, the result's too.
+    if !o.result_smoothness.is_empty() {
+        config.result_smoothness.clone_from(&o.result_smoothness);
+    } else if o.smoothness.is_some() {
+        config.result_smoothness.clear();
+    }
     if let Some(side) = o.search_resolution {
         config.search_resolution = (side > 0).then_some(side);
     }
@@ -552,6 +568,7 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(w) = o.smoothness {
         config.inner.smoothness = w;
     }
+    config.search_smoothness = o.search_smoothness;
     if let Some(c) = o.cache {
         (config.outer.cache, config.inner.cache) = (c, c);
     }
@@ -710,23 +727,37 @@ mod tests {
 
     #[test]
     fn a_smoothness_weighs_the_frame_searches_acceleration() {
+        let default = fit_config(&pb::JobOptions::default());
         assert_eq!(
-            fit_config(&pb::JobOptions::default()).inner.smoothness,
+            default.inner.smoothness,
             crate::fit::InnerConfig::default().smoothness
         );
-        let with = |w| pb::JobOptions {
+        assert_eq!(default.search_smoothness, None);
+        let with = |w, search| pb::JobOptions {
             smoothness: Some(w),
+            search_smoothness: search,
             ..Default::default()
         };
-        assert_eq!(fit_config(&with(30.0)).inner.smoothness, 30.0);
-        assert!(check_options(&with(0.0), 10).is_ok());
+        let config = fit_config(&with(30.0, Some(0.0)));
+        assert_eq!(config.inner.smoothness, 30.0);
+        assert_eq!(config.search_smoothness, Some(0.0));
+        assert_eq!(config.final_smoothness(), [30.0]);
+        assert_eq!(default.final_smoothness(), [0.0, 10.0]);
+        let both = fit_config(&pb::JobOptions {
+            smoothness: Some(30.0),
+            result_smoothness: vec![0.0, 5.0],
+            ..Default::default()
+        });
+        assert_eq!(both.final_smoothness(), [0.0, 5.0]);
+        assert!(check_options(&with(0.0, Some(0.0)), 10).is_ok());
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
-            let e = check_options(&with(bad), 10).expect_err("a bad smoothness");
-            assert!(
-                e.message().contains("options.smoothness"),
-                "{}",
-                e.message()
-            );
+            for (options, name) in [
+                (with(bad, None), "options.smoothness"),
+                (with(1.0, Some(bad)), "options.search_smoothness"),
+            ] {
+                let e = check_options(&options, 10).expect_err("a bad smoothness");
+                assert!(e.message().contains(name), "{}", e.message());
+            }
         }
     }
 

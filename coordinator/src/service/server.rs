@@ -9,7 +9,6 @@ use clothfit_proto::coordinator_server::{Coordinator, CoordinatorServer};
 use clothfit_proto::security::ServerSecurity;
 use clothfit_proto::{self as pb};
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 use tokio_stream::Stream;
 use tonic::{Request, Response, Status};
 use tracing::info;
@@ -114,7 +113,7 @@ impl CoordinatorService {
         }
         server
             .add_service(service)
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+            .serve_with_incoming_shutdown(clothfit_proto::nodelay_incoming(listener), shutdown)
             .await
     }
 }

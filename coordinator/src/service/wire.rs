@@ -95,6 +95,7 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
         lookahead: t.lookahead,
         coarse: t.coarse,
         tolerance: t.tolerance,
+        smoothness: t.smoothness,
         chains: t.chains.as_ref().map(|c| pb::Chains {
             lookaheads: c.lookaheads.clone(),
             lost_error: c.lost_error,
@@ -159,6 +160,10 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         .map(|w| non_negative(w, "lookahead"))
         .transpose()?;
     let tolerance = c.tolerance.map(|t| positive(t, "tolerance")).transpose()?;
+    let smoothness = c
+        .smoothness
+        .map(|w| non_negative(w, "smoothness"))
+        .transpose()?;
     Ok(Trial {
         fabric,
         pose,
@@ -167,6 +172,7 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         guide: guide(&c.guide, scene.driven.len(), c.frames)?.map(Arc::new),
         lookahead,
         tolerance,
+        smoothness,
         coarse: coarse(c)?,
         chains: chains(c)?,
         untracked: c.untracked,
@@ -335,6 +341,9 @@ pub fn trial_key(t: &Trial) -> String {
     if let Some(tolerance) = t.tolerance {
         key.push_str(&format!("-t{:016x}", tolerance.to_bits()));
     }
+    if let Some(w) = t.smoothness {
+        key.push_str(&format!("-s{:016x}", w.to_bits()));
+    }
     if let Some(chains) = &t.chains {
         for w in &chains.lookaheads {
             key.push_str(&format!("-r{:016x}", w.to_bits()));
@@ -367,6 +376,7 @@ pub fn step_candidate(
         lookahead: None,
         coarse,
         tolerance: None,
+        smoothness: None,
         chains: None,
         untracked,
         step: Some(pb::FrameStep {
@@ -605,20 +615,26 @@ mod tests {
         assert!(inner_config(&older).expect("valid").cache);
     }
 
-    /// A trial's own frame tolerance crosses the wire, keys its results apart from the same
-    /// trial's at the settings' tolerance, and is rejected unless finite and above 0.
+    /// A trial's own frame tolerance and smoothness cross the wire, key its results apart from
+    /// the same trial's at the settings' values, and are rejected unless finite and above 0
+    /// (the tolerance) or at least 0 (the smoothness).
     #[test]
-    fn a_trials_tolerance_round_trips_and_is_checked() {
+    fn a_trials_tolerance_and_smoothness_round_trip_and_are_checked() {
         let scene = crate::fit::small_lift_corner(5).scene;
         let plain = Trial::new(scene.fabric, Default::default(), 5);
         let coarse = Trial {
             tolerance: Some(0.004),
             ..plain.clone()
         };
-        for t in [&plain, &coarse] {
+        let smooth = Trial {
+            smoothness: Some(0.0),
+            ..plain.clone()
+        };
+        for t in [&plain, &coarse, &smooth] {
             assert_eq!(trial(&candidate(1, t), &scene).expect("valid"), *t);
         }
         assert_ne!(trial_key(&plain), trial_key(&coarse));
+        assert_ne!(trial_key(&plain), trial_key(&smooth));
         for bad in [0.0, -0.001, f64::NAN, f64::INFINITY] {
             let c = pb::Candidate {
                 tolerance: Some(bad),
@@ -626,6 +642,14 @@ mod tests {
             };
             let e = trial(&c, &scene).expect_err("rejected");
             assert!(e.to_string().contains("tolerance"), "{bad}: {e}");
+        }
+        for bad in [-0.001, f64::NAN, f64::INFINITY] {
+            let c = pb::Candidate {
+                smoothness: Some(bad),
+                ..candidate(1, &plain)
+            };
+            let e = trial(&c, &scene).expect_err("rejected");
+            assert!(e.to_string().contains("smoothness"), "{bad}: {e}");
         }
     }
 
