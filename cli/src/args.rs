@@ -432,8 +432,9 @@ pub struct FitArgs {
     /// Directory to write the result to (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Threads evaluating fabric candidates.
-    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=256))]
+    /// In-process workers, one thread each (default: one more than the machine's cores, so
+    /// that no core idles while a worker waits for its next frame step).
+    #[arg(long, default_value_t = default_fit_threads(), value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: u32,
     /// Fit only the first N frames.
     #[arg(long)]
@@ -519,6 +520,12 @@ pub struct FitArgs {
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.
+/// `clothfit fit`'s workers: on 2 cores, three took 10 % less time than two (README, Core use).
+fn default_fit_threads() -> u32 {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    u32::try_from(cores + 1).map_or(256, |n| n.min(256))
+}
+
 fn parse_search_resolution(text: &str) -> Result<u32, String> {
     match text.parse::<u32>() {
         Ok(1) => Err("must be 0 (the scene's grid) or >= 2, got 1".into()),
@@ -637,7 +644,11 @@ mod tests {
         let Command::Fit(f) = parse(&["fit", "s", "--out", "o"]).unwrap().command else {
             panic!("not fit")
         };
-        assert_eq!((f.threads, f.max_evaluations, f.frames), (2, 40, None));
+        assert_eq!(
+            (f.threads, f.max_evaluations, f.frames),
+            (default_fit_threads(), 40, None)
+        );
+        assert!(f.threads >= 2, "one worker more than the cores");
         assert!(!f.estimate_pose && !f.no_early_abandon && !f.no_warm_start);
         let cli = parse(&[
             "fit",
