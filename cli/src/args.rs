@@ -519,13 +519,13 @@ pub struct FitArgs {
     pub result_smoothness: Vec<f64>,
 }
 
-/// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.
 /// `clothfit fit`'s workers: on 2 cores, three took 10 % less time than two (README, Core use).
 fn default_fit_threads() -> u32 {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     u32::try_from(cores + 1).map_or(256, |n| n.min(256))
 }
 
+/// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.
 fn parse_search_resolution(text: &str) -> Result<u32, String> {
     match text.parse::<u32>() {
         Ok(1) => Err("must be 0 (the scene's grid) or >= 2, got 1".into()),
