@@ -100,76 +100,8 @@ pub struct SubmitArgs {
     /// A label for listings.
     #[arg(long, default_value = "")]
     pub name: String,
-    /// Fit only the first N frames.
-    #[arg(long)]
-    pub frames: Option<u32>,
-    /// Most fabric candidates the outer search evaluates.
-    #[arg(long)]
-    pub max_evaluations: Option<u32>,
-    /// Estimate the first pose from frame 0 even when the scene gives it.
-    #[arg(long)]
-    pub estimate_pose: bool,
-    /// Evaluate every fabric candidate to the end (no early abandonment).
-    #[arg(long)]
-    pub no_early_abandon: bool,
-    /// Fit the fabric to every frame at once, instead of to the first 40 and then as far as
-    /// the best fabric's fit follows the cloth.
-    #[arg(long)]
-    pub no_continuation: bool,
-    /// Send each fabric candidate to one worker as a whole inner fit, instead of running the
-    /// inner fit here and each frame's trials through the worker pool.
-    #[arg(long)]
-    pub whole_trials: bool,
-    /// Look-ahead weights of the inner fit that gives the result: one fit over every frame
-    /// per weight, the one with the lowest error kept (default 0.5,1,2,3).
-    #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = parse_weight)]
-    pub lookaheads: Vec<f64>,
-    /// Particles along a side of the cloth the outer search simulates, when fewer than the
-    /// scene's (the fits that give the result use the scene's grid); default: the scene's.
-    #[arg(long, value_parser = parse_search_resolution)]
-    pub search_resolution: Option<u32>,
-    /// Trials per wave of each frame's search (default 2); 0 runs one per direction, six per
-    /// driven point, at once.
-    #[arg(long)]
-    pub frame_wave: Option<u32>,
-    /// Step tolerance of each frame's search, mm (default 2): larger runs fewer trials per
-    /// frame and fits the driven points more coarsely.
-    #[arg(long, value_parser = parse_tolerance_mm)]
-    pub frame_tolerance_mm: Option<f64>,
-    /// Step tolerance, mm, of the frame searches that only rank fabrics (the pose trials,
-    /// the pilot and the fabric candidates); the fits over every frame, which give the
-    /// result, keep the frame tolerance. Default: the frame tolerance throughout.
-    #[arg(long, value_parser = parse_tolerance_mm)]
-    pub search_frame_tolerance_mm: Option<f64>,
-    /// Evaluate every trial of every search, even at a point evaluated before (to measure
-    /// what the cache saves).
-    #[arg(long)]
-    pub no_cache: bool,
-    /// Run the fits over every frame side by side, one per look-ahead weight, and after each
-    /// frame let one that lost the cloth go on from the best that follows it.
-    #[arg(long)]
-    pub rescue: bool,
-    /// Rank fabrics and poses by the silhouettes alone: the outer search's trials run
-    /// without the scene's `[tracking]` pull, the fits over every frame that give the result
-    /// with it.
-    #[arg(long)]
-    pub untracked_search: bool,
-    /// Weight of the driven points' squared acceleration (per m², in m per frame²) added to
-    /// each frame's search, which keeps a point the silhouettes hardly see on a smooth path
-    /// (default 0 in the search and 0,10 in the fits over every frame; given, it holds for
-    /// both unless `--search-smoothness` or `--result-smoothness` says otherwise).
-    #[arg(long, value_parser = parse_weight)]
-    pub smoothness: Option<f64>,
-    /// Smoothness weight of the frame searches that only rank fabrics (the pose trials, the
-    /// pilot and the fabric candidates); the fits over every frame, which give the result,
-    /// follow `--smoothness` and `--result-smoothness`. Default: `--smoothness`.
-    #[arg(long, value_parser = parse_weight)]
-    pub search_smoothness: Option<f64>,
-    /// Smoothness weights of the fits over every frame that give the result, each run with
-    /// every look-ahead weight, the one with the lowest error kept (default `--smoothness`
-    /// when given, else 0,10; one weight runs half as many fits).
-    #[arg(long, value_delimiter = ',', num_args = 1.., value_parser = parse_weight)]
-    pub result_smoothness: Vec<f64>,
+    #[command(flatten)]
+    pub job: JobOptionArgs,
 }
 
 #[derive(Debug, Args)]
@@ -436,12 +368,20 @@ pub struct FitArgs {
     /// that no core idles while a worker waits for its next frame step).
     #[arg(long, default_value_t = default_fit_threads(), value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: u32,
+    #[command(flatten)]
+    pub job: JobOptionArgs,
+}
+
+/// The options of a fit job, the same for `clothfit fit` and `clothfit submit`; one left out
+/// is the coordinator's default.
+#[derive(Debug, Args)]
+pub struct JobOptionArgs {
     /// Fit only the first N frames.
     #[arg(long)]
     pub frames: Option<u32>,
-    /// Most fabric candidates the outer search evaluates.
-    #[arg(long, default_value_t = 40)]
-    pub max_evaluations: u64,
+    /// Most fabric candidates the outer search evaluates (default 40).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_evaluations: Option<u32>,
     /// Estimate the first pose from frame 0 even when the scene gives it.
     #[arg(long)]
     pub estimate_pose: bool,
@@ -645,11 +585,11 @@ mod tests {
             panic!("not fit")
         };
         assert_eq!(
-            (f.threads, f.max_evaluations, f.frames),
-            (default_fit_threads(), 40, None)
+            (f.threads, f.job.max_evaluations, f.job.frames),
+            (default_fit_threads(), None, None)
         );
         assert!(f.threads >= 2, "one worker more than the cores");
-        assert!(!f.estimate_pose && !f.no_early_abandon && !f.no_warm_start);
+        assert!(!f.job.estimate_pose && !f.job.no_early_abandon && !f.job.no_warm_start);
         let cli = parse(&[
             "fit",
             "s",
@@ -665,10 +605,11 @@ mod tests {
             panic!("not fit")
         };
         assert_eq!(
-            (f.threads, f.frames, f.no_early_abandon),
+            (f.threads, f.job.frames, f.job.no_early_abandon),
             (8, Some(10), true)
         );
         assert!(parse(&["fit", "s", "--out", "o", "--threads", "0"]).is_err());
+        assert!(parse(&["fit", "s", "--out", "o", "--max-evaluations", "0"]).is_err());
     }
 
     #[test]

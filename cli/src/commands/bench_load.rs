@@ -11,7 +11,7 @@ use clothfit_proto as pb;
 
 use crate::args::{BenchLoadArgs, ConnectArgs};
 use crate::commands::demo::Processes;
-use crate::commands::service::{connect, job_request, runtime};
+use crate::commands::service::{connect, runtime, scene_request};
 
 /// How often the jobs' states are read while waiting.
 const POLL: Duration = Duration::from_millis(200);
@@ -22,7 +22,7 @@ pub fn run(args: &BenchLoadArgs) -> Result<()> {
     crate::commands::synth::write_fit_scene(&scene, args.resolution, args.frames)?;
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("creating {}", logs.display()))?;
-    let request = job_request(
+    let request = scene_request(
         &scene,
         "bench load",
         false,

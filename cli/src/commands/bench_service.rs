@@ -9,7 +9,7 @@ use clothfit_coordinator::service::{CoordinatorOptions, DispatchConfig};
 use clothfit_proto as pb;
 
 use crate::args::BenchServiceArgs;
-use crate::commands::service::{fit_on, job_request, runtime, LocalCluster};
+use crate::commands::service::{fit_on, runtime, scene_request, LocalCluster};
 
 pub fn run(args: &BenchServiceArgs) -> Result<()> {
     ensure!(
@@ -21,7 +21,7 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
     });
     crate::commands::synth::write_fit_scene(&scene, args.resolution, args.frames)?;
     // Every candidate runs the whole clip, so runs differ only in how the work is spread.
-    let request = job_request(
+    let request = scene_request(
         &scene,
         "bench",
         false,

@@ -13,7 +13,7 @@ use anyhow::{bail, Context, Result};
 use clothfit_proto as pb;
 
 use crate::args::{ConnectArgs, DemoArgs};
-use crate::commands::service::{fit_on, job_request, runtime, write_result};
+use crate::commands::service::{fit_on, runtime, scene_request, write_result};
 
 /// How long a started process may take to say where it listens.
 const START_TIMEOUT: Duration = Duration::from_secs(30);
@@ -38,7 +38,7 @@ pub fn run(args: &DemoArgs) -> Result<()> {
         logs.display()
     );
 
-    let request = job_request(
+    let request = scene_request(
         &scene,
         "demo: lift-corner",
         true,

@@ -2,11 +2,10 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clothfit_cloth::io::{read_obj, read_truth_driven, read_truth_fabric};
 use clothfit_cloth::scene::{CameraUse, RunResult, SceneData};
 use clothfit_coordinator::fit::FitOutcome;
-use clothfit_proto as pb;
 use tracing::{info, warn};
 
 use crate::accuracy::{driven_errors, mean, percent_error, vertex_error};
@@ -19,35 +18,7 @@ use crate::run_writer::{print_summary, write_run, RunFrames};
 /// Fits the scene with an embedded coordinator and `--threads` in-process workers: the same
 /// code path as a distributed fit, over loopback.
 pub fn run(args: &FitArgs) -> Result<()> {
-    let request = job_request(
-        &args.scene,
-        "fit",
-        args.estimate_pose,
-        pb::JobOptions {
-            frames: args.frames,
-            max_evaluations: Some(
-                u32::try_from(args.max_evaluations).context("--max-evaluations is too large")?,
-            ),
-            early_abandon: Some(!args.no_early_abandon),
-            warm_start: Some(!args.no_warm_start),
-            deterministic: None,
-            frame_steps: Some(!args.whole_trials),
-            continuation: Some(!args.no_continuation),
-            adaptive_step: Some(args.adaptive_step),
-            guide: Some(!args.no_guide),
-            lookaheads: args.lookaheads.clone(),
-            search_resolution: args.search_resolution,
-            frame_wave: args.frame_wave,
-            frame_tolerance: args.frame_tolerance_mm.map(|mm| mm * 1e-3),
-            search_frame_tolerance: args.search_frame_tolerance_mm.map(|mm| mm * 1e-3),
-            cache: args.no_cache.then_some(false),
-            rescue: args.rescue.then_some(true),
-            untracked_search: args.untracked_search.then_some(true),
-            smoothness: args.smoothness,
-            search_smoothness: args.search_smoothness,
-            result_smoothness: args.result_smoothness.clone(),
-        },
-    )?;
+    let request = job_request(&args.scene, "fit", &args.job)?;
     let result = runtime()?.block_on(async {
         let cluster = LocalCluster::start(args.threads as usize).await?;
         let result = fit_on(&cluster.connect_args(), request).await;

@@ -18,7 +18,7 @@ use clothfit_worker::{serve, WorkerOptions, WorkerService};
 use indicatif::{ProgressBar, ProgressStyle};
 use tracing::{info, warn};
 
-use crate::args::{ConnectArgs, JobArgs, ResultArgs, SubmitArgs};
+use crate::args::{ConnectArgs, JobArgs, JobOptionArgs, ResultArgs, SubmitArgs};
 
 /// Largest message the client accepts (a result carries every frame's mesh).
 const MAX_MESSAGE: usize = 1 << 30;
@@ -60,8 +60,13 @@ fn status(e: tonic::Status) -> anyhow::Error {
     anyhow::anyhow!("{:?}: {detail}", e.code())
 }
 
+/// Reads a scene directory into a job request with the options of `args`.
+pub fn job_request(scene: &Path, name: &str, args: &JobOptionArgs) -> Result<pb::SubmitJobRequest> {
+    scene_request(scene, name, args.estimate_pose, job_options(args))
+}
+
 /// Reads a scene directory into a job request.
-pub fn job_request(
+pub fn scene_request(
     scene: &Path,
     name: &str,
     estimate_pose: bool,
@@ -80,34 +85,36 @@ pub fn job_request(
     })
 }
 
+/// The job options the flags ask for: a flag not given leaves its option to the coordinator.
+pub fn job_options(args: &JobOptionArgs) -> pb::JobOptions {
+    let off = |flag: bool| flag.then_some(false);
+    let on = |flag: bool| flag.then_some(true);
+    pb::JobOptions {
+        frames: args.frames,
+        max_evaluations: args.max_evaluations,
+        early_abandon: off(args.no_early_abandon),
+        warm_start: off(args.no_warm_start),
+        deterministic: None,
+        frame_steps: off(args.whole_trials),
+        continuation: off(args.no_continuation),
+        adaptive_step: on(args.adaptive_step),
+        guide: off(args.no_guide),
+        lookaheads: args.lookaheads.clone(),
+        search_resolution: args.search_resolution,
+        frame_wave: args.frame_wave,
+        frame_tolerance: args.frame_tolerance_mm.map(|mm| mm * 1e-3),
+        search_frame_tolerance: args.search_frame_tolerance_mm.map(|mm| mm * 1e-3),
+        cache: off(args.no_cache),
+        rescue: on(args.rescue),
+        untracked_search: on(args.untracked_search),
+        smoothness: args.smoothness,
+        search_smoothness: args.search_smoothness,
+        result_smoothness: args.result_smoothness.clone(),
+    }
+}
+
 pub fn submit(args: &SubmitArgs) -> Result<()> {
-    let request = job_request(
-        &args.scene,
-        &args.name,
-        args.estimate_pose,
-        pb::JobOptions {
-            frames: args.frames,
-            max_evaluations: args.max_evaluations,
-            early_abandon: args.no_early_abandon.then_some(false),
-            warm_start: None,
-            deterministic: None,
-            frame_steps: Some(!args.whole_trials),
-            continuation: Some(!args.no_continuation),
-            adaptive_step: None,
-            guide: None,
-            lookaheads: args.lookaheads.clone(),
-            search_resolution: args.search_resolution,
-            frame_wave: args.frame_wave,
-            frame_tolerance: args.frame_tolerance_mm.map(|mm| mm * 1e-3),
-            search_frame_tolerance: args.search_frame_tolerance_mm.map(|mm| mm * 1e-3),
-            cache: args.no_cache.then_some(false),
-            rescue: args.rescue.then_some(true),
-            untracked_search: args.untracked_search.then_some(true),
-            smoothness: args.smoothness,
-            search_smoothness: args.search_smoothness,
-            result_smoothness: args.result_smoothness.clone(),
-        },
-    )?;
+    let request = job_request(&args.scene, &args.name, &args.job)?;
     runtime()?.block_on(async {
         let mut client = connect(&args.connect).await?;
         let id = client
@@ -417,5 +424,77 @@ impl LocalCluster {
         for s in self.servers {
             let _ = s.await;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+    use crate::args::{Cli, Command};
+
+    fn options(command: &[&str], flags: &[&str]) -> pb::JobOptions {
+        let args = ["clothfit"].iter().chain(command).chain(flags).copied();
+        match Cli::try_parse_from(args).map(|cli| cli.command) {
+            Ok(Command::Fit(f)) => job_options(&f.job),
+            Ok(Command::Submit(s)) => job_options(&s.job),
+            other => panic!("not fit or submit: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn fit_and_submit_ask_for_the_same_options() {
+        let fit = ["fit", "s", "--out", "o"];
+        let submit = ["submit", "s", "--coordinator", "http://127.0.0.1:1"];
+        assert_eq!(options(&fit, &[]), pb::JobOptions::default());
+        assert_eq!(options(&submit, &[]), pb::JobOptions::default());
+
+        let flags = [
+            "--frames=12",
+            "--max-evaluations=7",
+            "--no-early-abandon",
+            "--no-continuation",
+            "--no-warm-start",
+            "--adaptive-step",
+            "--no-guide",
+            "--whole-trials",
+            "--lookaheads=1,2",
+            "--search-resolution=10",
+            "--frame-wave=0",
+            "--frame-tolerance-mm=3",
+            "--search-frame-tolerance-mm=4",
+            "--no-cache",
+            "--rescue",
+            "--untracked-search",
+            "--smoothness=1",
+            "--search-smoothness=2",
+            "--result-smoothness=0,5",
+        ];
+        let asked = options(&fit, &flags);
+        assert_eq!(asked, options(&submit, &flags));
+        let expected = pb::JobOptions {
+            frames: Some(12),
+            max_evaluations: Some(7),
+            early_abandon: Some(false),
+            warm_start: Some(false),
+            deterministic: None,
+            frame_steps: Some(false),
+            continuation: Some(false),
+            adaptive_step: Some(true),
+            guide: Some(false),
+            lookaheads: vec![1.0, 2.0],
+            search_resolution: Some(10),
+            frame_wave: Some(0),
+            frame_tolerance: Some(3e-3),
+            search_frame_tolerance: Some(4e-3),
+            cache: Some(false),
+            rescue: Some(true),
+            untracked_search: Some(true),
+            smoothness: Some(1.0),
+            search_smoothness: Some(2.0),
+            result_smoothness: vec![0.0, 5.0],
+        };
+        assert_eq!(asked, expected);
     }
 }
