@@ -3,6 +3,9 @@
 //! fastest and the cloth leaves the ground — for grids of 10×10 to 80×80 particles. Prints the
 //! solver's work counters once per grid, outside timing.
 //!
+//! `simulate_clip`: the whole 4 s clip from rest at 20×20 and 40×40, every phase a fit's
+//! frame searches simulate (the second above is the one where the cloth slides most).
+//!
 //! `attract`: the cost of attractors, as one frame of that second on the 20×20 grid with no
 //! attractors and with 50 of each law, their markers 1 cm off where the frame takes the cloth,
 //! with 50 that do not pull (stiffness 0), whose cost is the attractors' bookkeeping alone,
@@ -101,6 +104,49 @@ fn simulate(c: &mut Criterion) {
                     black_box(run)
                 })
             },
+        );
+    }
+    group.finish();
+}
+
+/// Grids of the whole-clip bench.
+const CLIP_GRIDS: [usize; 2] = [20, 40];
+
+/// The whole 4 s clip from rest, as a fit's frame searches cover it: the cloth resting and
+/// held by friction, lifted, swung and lowered.
+fn simulate_clip(c: &mut Criterion) {
+    let mut group = c.benchmark_group("simulate_clip");
+    for n in CLIP_GRIDS {
+        let synth = lift_corner(&LiftCornerParams {
+            resolution: n,
+            ..Default::default()
+        })
+        .expect("the lift-corner cameras are valid");
+        let run_clip = || -> Result<ForwardRun, SimError> {
+            let mut run = ForwardRun::new(&synth.scene, &synth.fabric, &initial_pose(&synth));
+            for targets in &synth.driven[1..] {
+                run.advance(targets)?;
+            }
+            Ok(run)
+        };
+        let k = run_clip()
+            .expect("the clip is stable")
+            .simulator()
+            .counters();
+        eprintln!(
+            "{n}x{n} clip: steps {} solves {} cg_iterations {} ({:.1}/solve) newton {}",
+            k.steps,
+            k.solves,
+            k.cg_iterations,
+            k.cg_iterations as f64 / k.solves.max(1) as f64,
+            k.newton_iterations,
+        );
+        group.sample_size(10);
+        group.measurement_time(Duration::from_secs(if n >= 40 { 30 } else { 8 }));
+        group.bench_with_input(
+            BenchmarkId::from_parameter(format!("{n}x{n}")),
+            &n,
+            |b, _| b.iter(|| black_box(run_clip().expect("stable"))),
         );
     }
     group.finish();
@@ -275,5 +321,5 @@ fn self_collision(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, simulate, attract, self_collision);
+criterion_group!(benches, simulate, simulate_clip, attract, self_collision);
 criterion_main!(benches);

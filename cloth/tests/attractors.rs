@@ -43,12 +43,13 @@ fn reference_run(n: usize, jerk: bool, mut before_frame: impl FnMut(&mut Simulat
 }
 
 /// Fingerprints of `reference_run` without attractors, for (grid side, jerk). They were
-/// taken again when ground friction moved into the solve; until then they were those of the
+/// taken again when ground friction moved into the solve, and those of the multigrid sides
+/// (12 and up) when its coarse levels took the friction; until then they were those of the
 /// simulator before attractors were added (commit 15b69ce).
 const BEFORE_ATTRACTORS: [(usize, bool, u64); 3] = [
     (9, false, 0x0bfb_f678_10e8_5a59),
-    (20, false, 0xd261_4328_2d85_ec2c),
-    (12, true, 0xdacb_8988_3a70_b4d3),
+    (20, false, 0x4a6e_4596_88ab_0239),
+    (12, true, 0x672e_b30b_83ec_167f),
 ];
 
 #[test]

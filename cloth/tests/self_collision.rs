@@ -190,13 +190,14 @@ fn fold(n: usize, self_collision: Option<SelfCollisionParams>) -> FoldReport {
 }
 
 /// Fingerprints of runs with self-collision off: the fold at 12×12 and 20×20. They were
-/// taken again when ground friction moved into the solve; until then they were those of the
-/// simulator before self-collision existed (commit 2691d87).
+/// taken again when ground friction moved into the solve and when the multigrid's coarse
+/// levels took the friction; until then they were those of the simulator before
+/// self-collision existed (commit 2691d87).
 const BEFORE_SELF_COLLISION: [(usize, u64); 2] =
-    [(12, 0x75f8_7cfa_c8e6_fa8a), (20, 0x3ceb_c308_f331_b1d7)];
+    [(12, 0x9ea7_8dcd_5f8b_8415), (20, 0x04f7_2d2c_c3ef_64c7)];
 
 /// The same for the positions after all 100 frames of the lift-corner preset.
-const LIFT_CORNER_BEFORE: u64 = 0x7b08_cb66_747f_68ee;
+const LIFT_CORNER_BEFORE: u64 = 0x280d_aada_6bd6_7d64;
 
 #[test]
 fn self_collision_off_is_bit_identical_to_before() {

@@ -50,6 +50,8 @@ struct Level {
     r: Vec<Vec3>,
     z: Vec<Vec3>,
     t: Vec<Vec3>,
+    /// Work vector for this level's friction terms, lumped from the next finer level.
+    friction: Vec<Real>,
 }
 
 /// The coarse levels below a fine grid (none for a grid too small to coarsen).
@@ -130,6 +132,7 @@ impl Multigrid {
                 r: vec![Vec3::zeros(); n],
                 z: vec![Vec3::zeros(); n],
                 t: vec![Vec3::zeros(); n],
+                friction: vec![0.0; n],
             });
             finer = coarse;
         }
@@ -172,6 +175,26 @@ impl Multigrid {
                 .attraction
                 .extend(finer_terms.iter().map(|t| lumped(t, lump)));
             level.system.build_preconditioner(&level.springs);
+        }
+    }
+
+    /// Lumps the fine level's ground-friction terms (`h·c` per particle) onto every coarse
+    /// level, each coarse node taking the sum of its finer nodes' terms weighted by their
+    /// interpolation from it: the row sums of the Galerkin product `Pᵀ C P`. Without them the
+    /// coarse correction moves resting cloth as if it slid freely, and CG needed about a
+    /// quarter more iterations (README, Benchmarks).
+    pub fn set_friction(&mut self, fine: &[Real]) {
+        for k in 0..self.levels.len() {
+            let (finer_levels, rest) = self.levels.split_at_mut(k);
+            let level = &mut rest[0];
+            let finer = finer_levels.last().map_or(fine, |f| &f.system.friction[..]);
+            level.friction.iter_mut().for_each(|c| *c = 0.0);
+            for (&c, p) in finer.iter().zip(&level.prolong) {
+                for &(node, w) in p {
+                    level.friction[node as usize] += w * c;
+                }
+            }
+            level.system.set_friction(level.friction.iter().copied());
         }
     }
 
@@ -295,7 +318,13 @@ mod tests {
     /// `xᵀ M x > 0` on the free components, with driven and resting particles filtered.
     #[test]
     fn vcycle_is_symmetric_and_positive() {
-        check_vcycle(&[]);
+        check_vcycle(&[], false);
+    }
+
+    /// With ground friction on the fine level and lumped onto the coarse ones.
+    #[test]
+    fn vcycle_is_symmetric_and_positive_with_friction() {
+        check_vcycle(&[], true);
     }
 
     /// Attractors are lumped onto the coarse levels; the cycle must stay symmetric and
@@ -312,7 +341,7 @@ mod tests {
                 block: block.map(|v: Real| v * scale * 1e-4),
             })
             .collect();
-        check_vcycle(&terms);
+        check_vcycle(&terms, false);
     }
 
     /// Lumping keeps an attractor's total weight and gives each coarse node one slot.
@@ -332,7 +361,7 @@ mod tests {
         assert_eq!(t.block, term.block);
     }
 
-    fn check_vcycle(attraction: &[AttractionTerm]) {
+    fn check_vcycle(attraction: &[AttractionTerm], friction: bool) {
         let grid = ClothGrid::new(20, 17, 1.0, 0.8);
         let fabric = Fabric::default();
         let springs = SpringSet::new(&grid, &fabric);
@@ -357,6 +386,10 @@ mod tests {
         let mut mg = Multigrid::new(&grid, &fabric);
         assert!(!mg.is_empty());
         mg.linearise(&x, 0.01, 0.1, &system.attraction);
+        if friction {
+            system.set_friction((0..grid.len()).map(|i| if i % 7 == 0 { 0.05 } else { 0.0 }));
+            mg.set_friction(&system.friction);
+        }
         mg.set_constraints(&mut system);
         let vector = |seed: Real| -> Vec<Vec3> {
             let mut v: Vec<Vec3> = (0..grid.len())
@@ -384,6 +417,73 @@ mod tests {
             .iter()
             .zip(&system.constraint)
             .all(|(v, k)| k.filter(*v) == *v));
+    }
+
+    /// Every coarse level carries the whole friction of the level above (the interpolation
+    /// weights of each finer node sum to one), and a cloth resting on the ground with friction
+    /// solves in fewer iterations with it than without.
+    #[test]
+    fn coarse_levels_carry_the_ground_friction() {
+        let grid = ClothGrid::new(24, 24, 1.0, 1.0);
+        let fabric = Fabric {
+            stretch: 800.0,
+            ..Fabric::default()
+        };
+        let springs = SpringSet::new(&grid, &fabric);
+        let mass: Vec<Real> = grid.particle_areas().iter().map(|a| a * 0.2).collect();
+        let x = grid.flat_positions(&Default::default());
+        let n = grid.len();
+        // Resting everywhere, sticking hardest near the middle; one corner held.
+        let friction: Vec<Real> = (0..n)
+            .map(|i| {
+                let (u, v) = ((i % 24) as Real / 23.0, (i / 24) as Real / 23.0);
+                0.05 * (1.0 - (u - 0.5).abs()) * (1.0 - (v - 0.5).abs())
+            })
+            .collect();
+        let solve = |lumped: bool| -> (u32, Vec<Real>) {
+            let mut system = ImplicitSystem::default();
+            system.linearise(&springs, &mass, &x, 0.01, 0.1);
+            system.build_preconditioner(&springs);
+            system.constraint = (0..n)
+                .map(|i| {
+                    if i == 0 {
+                        Constraint::Fixed
+                    } else {
+                        Constraint::Ground
+                    }
+                })
+                .collect();
+            system.set_friction(friction.iter().copied());
+            let mut mg = Multigrid::new(&grid, &fabric);
+            mg.linearise(&x, 0.01, 0.1, &[]);
+            if lumped {
+                mg.set_friction(&system.friction);
+            }
+            mg.set_constraints(&mut system);
+            let sums = mg
+                .levels
+                .iter()
+                .map(|l| l.system.friction.iter().sum())
+                .collect();
+            let b: Vec<Vec3> = (0..n)
+                .map(|i| {
+                    let t = i as Real;
+                    Vec3::new((1.3 * t).sin(), 0.0, (2.9 * t).cos()) * 1e-4
+                })
+                .collect();
+            let mut dv = vec![Vec3::zeros(); n];
+            let stats = system.solve(&mut mg, &b, &mut dv, 1e-8, 500, &mut Default::default());
+            assert!(stats.converged, "lumped {lumped}");
+            (stats.iterations, sums)
+        };
+        let (with, sums) = solve(true);
+        let (without, _) = solve(false);
+        let total: Real = friction.iter().sum();
+        assert_eq!(sums.len(), 3, "24 → 12 → 6 → 3");
+        for s in sums {
+            assert!((s - total).abs() <= 1e-12 * total, "{s} vs {total}");
+        }
+        assert!(with < without, "{with} iterations with, {without} without");
     }
 
     #[test]

@@ -522,6 +522,7 @@ impl Simulator {
     fn add_friction(&mut self, h: Real) {
         let Scratch {
             system,
+            multigrid,
             force,
             vk,
             ground_friction,
@@ -531,6 +532,7 @@ impl Simulator {
             return;
         }
         system.set_friction(ground_friction.iter().map(|c| h * c));
+        multigrid.set_friction(&system.friction);
         for ((f, v), &c) in force.iter_mut().zip(vk.iter()).zip(ground_friction.iter()) {
             f.x -= c * v.x;
             f.z -= c * v.z;
