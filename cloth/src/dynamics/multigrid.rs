@@ -7,11 +7,12 @@
 //!
 //! Each coarse level is the same fabric rediscretised on a grid of about half the side
 //! (`SpringSet::new` on a coarse `ClothGrid`), linearised at the fine positions sampled at the
-//! coarse nodes, so the coarse operators follow the cloth's current shape. Transfers are
-//! bilinear interpolation and its transpose; smoothing is one l1 block-Jacobi sweep before and one
-//! after the coarse correction, which keeps the cycle symmetric and positive definite, as CG
-//! requires of a preconditioner. Constraints are filtered on every level, so the cycle works on
-//! the free components only.
+//! coarse nodes, so the coarse operators follow the cloth's current shape; the ground's
+//! friction and the attractors of the level above are lumped onto each level's nodes.
+//! Transfers are bilinear interpolation and its transpose; smoothing is one l1 block-Jacobi
+//! sweep before and one after the coarse correction, which keeps the cycle symmetric and
+//! positive definite, as CG requires of a preconditioner. Constraints are filtered on every
+//! level, so the cycle works on the free components only.
 
 use crate::math::{Real, Vec3};
 use crate::model::{ClothGrid, Fabric};
