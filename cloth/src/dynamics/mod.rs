@@ -2,6 +2,7 @@
 //! attractors, self-collision.
 
 mod attractor;
+mod components;
 mod error;
 mod multigrid;
 mod params;

@@ -17,6 +17,7 @@
 use crate::math::{Real, Vec3};
 use crate::model::{ClothGrid, Fabric};
 
+use super::components::{masked, Components};
 use super::springs::SpringSet;
 use super::system::{AttractionTerm, ImplicitSystem};
 
@@ -38,6 +39,9 @@ struct Level {
     mass: Vec<Real>,
     /// Per node of the next finer level: its bilinear interpolation from this level.
     prolong: Vec<Stencil>,
+    /// The transpose of `prolong`: per node of this level, the finer nodes it interpolates
+    /// and their weights, in the finer nodes' order.
+    restrict: Restriction,
     /// Per node of this level: its position as a bilinear blend of the next finer level's.
     sample: Vec<Stencil>,
     /// Per node of this level: the nearest node of the next finer level, whose constraint it
@@ -48,9 +52,9 @@ struct Level {
     lump: Vec<u32>,
     system: ImplicitSystem,
     positions: Vec<Vec3>,
-    r: Vec<Vec3>,
-    z: Vec<Vec3>,
-    t: Vec<Vec3>,
+    r: Components,
+    z: Components,
+    t: Components,
     /// Work vector for this level's friction terms, lumped from the next finer level.
     friction: Vec<Real>,
 }
@@ -60,7 +64,7 @@ struct Level {
 pub(crate) struct Multigrid {
     levels: Vec<Level>,
     /// Work vector for the fine level's residual.
-    fine_t: Vec<Vec3>,
+    fine_t: Components,
 }
 
 /// For each of `to` nodes along a line, the two of `from` nodes (and weights) that interpolate
@@ -116,7 +120,13 @@ impl Multigrid {
             let prolong = grid_weights(&coarse, &finer);
             let nearest = sample.iter().map(heaviest).collect();
             let lump = prolong.iter().map(heaviest).collect();
+            let restrict = Restriction::new(&prolong, coarse.len());
             let n = coarse.len();
+            let zeros = || {
+                let mut v = Components::default();
+                v.zeros(n);
+                v
+            };
             levels.push(Level {
                 springs: SpringSet::new(&coarse, fabric),
                 mass: coarse
@@ -125,21 +135,22 @@ impl Multigrid {
                     .map(|a| a * fabric.density)
                     .collect(),
                 prolong,
+                restrict,
                 sample,
                 nearest,
                 lump,
                 system: ImplicitSystem::default(),
                 positions: vec![Vec3::zeros(); n],
-                r: vec![Vec3::zeros(); n],
-                z: vec![Vec3::zeros(); n],
-                t: vec![Vec3::zeros(); n],
+                r: zeros(),
+                z: zeros(),
+                t: zeros(),
                 friction: vec![0.0; n],
             });
             finer = coarse;
         }
         Multigrid {
             levels,
-            fine_t: Vec::new(),
+            fine_t: Components::default(),
         }
     }
 
@@ -200,8 +211,9 @@ impl Multigrid {
     }
 
     /// Gives each coarse node the constraint of its nearest finer node and prepares every
-    /// level's smoother for the constraints, the fine level's included.
+    /// level's solve and smoother for the constraints, the fine level's included.
     pub fn set_constraints(&mut self, fine: &mut ImplicitSystem) {
+        fine.prepare_solve();
         if self.levels.is_empty() {
             return;
         }
@@ -213,16 +225,86 @@ impl Multigrid {
                 .system
                 .constraint
                 .extend(level.nearest.iter().map(|&i| finer[i as usize]));
+            level.system.prepare_solve();
             level.system.prepare_smoother();
             finer = &level.system.constraint;
         }
     }
 
     /// `z = M r` for the V-cycle `M` on the fine system; `r` must be filtered.
-    pub fn precondition(&mut self, system: &ImplicitSystem, r: &[Vec3], z: &mut [Vec3]) {
+    pub fn precondition(&mut self, system: &ImplicitSystem, r: &Components, z: &mut Components) {
         let Multigrid { levels, fine_t } = self;
-        fine_t.resize(r.len(), Vec3::zeros());
+        if fine_t.len() != r.len() {
+            fine_t.zeros(r.len());
+        }
         vcycle(system, r, z, fine_t, levels);
+    }
+}
+
+/// A transposed interpolation, row by row: the restriction `Pᵀ` as a gather, which takes
+/// each coarse node's terms in the order the scatter over the finer nodes would add them, and
+/// without its chain of dependent stores into the same few coarse nodes.
+#[derive(Clone, Debug, Default)]
+struct Restriction {
+    /// Row `c` is `terms[starts[c]..starts[c + 1]]`.
+    starts: Vec<u32>,
+    terms: Vec<(u32, Real)>,
+}
+
+impl Restriction {
+    fn new(prolong: &[Stencil], coarse: usize) -> Restriction {
+        let mut rows: Vec<Vec<(u32, Real)>> = vec![Vec::new(); coarse];
+        for (i, p) in prolong.iter().enumerate() {
+            for &(c, w) in p {
+                rows[c as usize].push((i as u32, w));
+            }
+        }
+        let mut starts = vec![0];
+        let mut terms = Vec::with_capacity(4 * prolong.len());
+        for row in rows {
+            terms.extend(row);
+            starts.push(terms.len() as u32);
+        }
+        Restriction { starts, terms }
+    }
+
+    /// `out = Pᵀ fine`.
+    #[inline(always)]
+    fn apply(&self, fine: &Components, out: &mut Components) {
+        let [f0, f1, f2] = fine.parts();
+        let [o0, o1, o2] = out.parts_mut();
+        for (c, range) in self.starts.windows(2).enumerate() {
+            // From zero, as the scatter into a zeroed vector adds.
+            let mut sum = [0.0; 3];
+            for &(i, w) in &self.terms[range[0] as usize..range[1] as usize] {
+                let i = i as usize;
+                sum[0] += f0[i] * w;
+                sum[1] += f1[i] * w;
+                sum[2] += f2[i] * w;
+            }
+            (o0[c], o1[c], o2[c]) = (sum[0], sum[1], sum[2]);
+        }
+    }
+}
+
+/// `z += P c` on the free components (`masks`), each term summed from zero as a sum of
+/// `Vec3`s is.
+#[inline(always)]
+fn prolongate(prolong: &[Stencil], c: &Components, masks: &[Vec<u64>; 3], z: &mut Components) {
+    let [c0, c1, c2] = c.parts();
+    let [z0, z1, z2] = z.parts_mut();
+    let [m0, m1, m2] = masks.each_ref().map(|m| &m[..]);
+    for (i, p) in prolong.iter().enumerate() {
+        let mut sum = [0.0; 3];
+        for &(k, w) in p {
+            let k = k as usize;
+            sum[0] += c0[k] * w;
+            sum[1] += c1[k] * w;
+            sum[2] += c2[k] * w;
+        }
+        z0[i] += masked(sum[0], m0[i]);
+        z1[i] += masked(sum[1], m1[i]);
+        z2[i] += masked(sum[2], m2[i]);
     }
 }
 
@@ -266,13 +348,64 @@ fn lumped(term: &AttractionTerm, lump: &[u32]) -> AttractionTerm {
     }
 }
 
-/// `z = V r` on the level with `system`, recursing into `coarse`.
+/// `z = V r` on the level with `system`, recursing into `coarse`: compiled for AVX2 where the
+/// machine has it, which gives the same sum to the bit (lane by lane, no fused multiply-add,
+/// as in `stiffness.rs`).
 fn vcycle(
     system: &ImplicitSystem,
-    r: &[Vec3],
-    z: &mut [Vec3],
-    t: &mut [Vec3],
+    r: &Components,
+    z: &mut Components,
+    t: &mut Components,
     coarse: &mut [Level],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        unsafe { vcycle_avx2(system, r, z, t, coarse) };
+        return;
+    }
+    vcycle_with(system, r, z, t, coarse, vcycle_with_portable);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn vcycle_avx2(
+    system: &ImplicitSystem,
+    r: &Components,
+    z: &mut Components,
+    t: &mut Components,
+    coarse: &mut [Level],
+) {
+    vcycle_with(system, r, z, t, coarse, |s, r, z, t, c| {
+        vcycle_avx2(s, r, z, t, c)
+    });
+}
+
+fn vcycle_with_portable(
+    system: &ImplicitSystem,
+    r: &Components,
+    z: &mut Components,
+    t: &mut Components,
+    coarse: &mut [Level],
+) {
+    vcycle_with(system, r, z, t, coarse, vcycle_with_portable);
+}
+
+/// The V-cycle's body, `recurse` the cycle on the coarse levels.
+#[inline(always)]
+fn vcycle_with(
+    system: &ImplicitSystem,
+    r: &Components,
+    z: &mut Components,
+    t: &mut Components,
+    coarse: &mut [Level],
+    mut recurse: impl FnMut(
+        &ImplicitSystem,
+        &Components,
+        &mut Components,
+        &mut Components,
+        &mut [Level],
+    ),
 ) {
     system.smooth_from_zero(r, z);
     match coarse.split_first_mut() {
@@ -280,24 +413,17 @@ fn vcycle(
             system.residual(r, z, t);
             let Level {
                 prolong,
+                restrict,
                 system: c_system,
                 r: cr,
                 z: cz,
                 t: ct,
                 ..
             } = level;
-            cr.iter_mut().for_each(|v| *v = Vec3::zeros());
-            for (ti, p) in t.iter().zip(prolong.iter()) {
-                for &(c, w) in p {
-                    cr[c as usize] += ti * w;
-                }
-            }
+            restrict.apply(t, cr);
             c_system.filter(cr);
-            vcycle(c_system, cr, cz, ct, rest);
-            for ((zi, p), k) in z.iter_mut().zip(prolong.iter()).zip(&system.constraint) {
-                let dz: Vec3 = p.iter().map(|&(c, w)| cz[c as usize] * w).sum();
-                *zi += k.filter(dz);
-            }
+            recurse(c_system, cr, cz, ct, rest);
+            prolongate(prolong, cz, system.masks(), z);
             system.residual(r, z, t);
             system.smooth(t, z);
         }
@@ -393,19 +519,26 @@ mod tests {
         }
         mg.set_constraints(&mut system);
         let vector = |seed: Real| -> Vec<Vec3> {
-            let mut v: Vec<Vec3> = (0..grid.len())
+            (0..grid.len())
                 .map(|i| {
                     let t = i as Real + seed;
                     Vec3::new((1.3 * t).sin(), (0.7 * t).cos(), (2.9 * t).sin())
                 })
-                .collect();
-            system.filter(&mut v);
-            v
+                .zip(&system.constraint)
+                .map(|(v, k)| k.filter(v))
+                .collect()
         };
         let (a, b) = (vector(0.0), vector(0.4));
-        let (mut ma, mut mb) = (vec![Vec3::zeros(); a.len()], vec![Vec3::zeros(); a.len()]);
-        mg.precondition(&system, &a, &mut ma);
-        mg.precondition(&system, &b, &mut mb);
+        let mut precondition = |r: &[Vec3]| -> Vec<Vec3> {
+            let (mut rc, mut zc) = (Components::default(), Components::default());
+            rc.copy_from_vec3s(r);
+            zc.zeros(r.len());
+            mg.precondition(&system, &rc, &mut zc);
+            let mut z = vec![Vec3::zeros(); r.len()];
+            zc.write_vec3s(&mut z);
+            z
+        };
+        let (ma, mb) = (precondition(&a), precondition(&b));
         let dot = |u: &[Vec3], v: &[Vec3]| -> Real { u.iter().zip(v).map(|(p, q)| p.dot(q)).sum() };
         let (bma, amb) = (dot(&b, &ma), dot(&a, &mb));
         assert!(

@@ -15,7 +15,7 @@
 
 use std::cell::RefCell;
 
-use crate::math::{Real, Vec3};
+use crate::math::Real;
 
 /// One family of symmetric 3×3 blocks `[xx, xy, xz, yy, yz, zz]`, an array per entry, in grid
 /// order, row by row.
@@ -64,8 +64,6 @@ pub(crate) struct StiffnessColumns {
 /// Work arrays of [`StiffnessColumns::apply`], by component.
 #[derive(Debug, Default)]
 pub(crate) struct StiffnessScratch {
-    p: [Vec<Real>; 3],
-    out: [Vec<Real>; 3],
     /// Terms of one family, padded with zeros around (see `apply`).
     a: [Vec<Real>; 3],
     b: [Vec<Real>; 3],
@@ -120,8 +118,8 @@ impl StiffnessColumns {
         }));
     }
 
-    /// `out += h² K p`.
-    pub fn apply(&self, p: &[Vec3], out: &mut [Vec3], scratch: &mut StiffnessScratch) {
+    /// `out += h² K p`, both by component.
+    pub fn apply(&self, p: [&[Real]; 3], out: [&mut [Real]; 3], scratch: &mut StiffnessScratch) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, checked just above.
@@ -133,24 +131,22 @@ impl StiffnessColumns {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn apply_avx2(&self, p: &[Vec3], out: &mut [Vec3], scratch: &mut StiffnessScratch) {
+    fn apply_avx2(&self, p: [&[Real]; 3], out: [&mut [Real]; 3], scratch: &mut StiffnessScratch) {
         self.apply_columns(p, out, scratch);
     }
 
     /// [`StiffnessColumns::apply`] as the target compiles it, whatever the machine has.
     #[inline(always)]
-    fn apply_columns(&self, p: &[Vec3], out: &mut [Vec3], scratch: &mut StiffnessScratch) {
+    fn apply_columns(
+        &self,
+        p: [&[Real]; 3],
+        out: [&mut [Real]; 3],
+        scratch: &mut StiffnessScratch,
+    ) {
         let (n, nu) = (self.bend_u.len(), self.nu);
-        let StiffnessScratch {
-            p: pc,
-            out: oc,
-            a,
-            b,
-            c,
-        } = scratch;
-        split_components(&p[..n], pc);
-        split_components(&out[..n], oc);
-        let x = pc.each_ref().map(|v| &v[..]);
+        let StiffnessScratch { a, b, c } = scratch;
+        let x = p.map(|v| &v[..n]);
+        let mut oc = out.map(|v| &mut v[..n]);
         let at = |from: usize, to: usize| x.map(|v| &v[from..to]);
         // Along u: `a[k + 1]` is spring k's term; particle k takes −a[k], then +a[k + 1].
         products(
@@ -204,10 +200,6 @@ impl StiffnessColumns {
         for (o, t) in oc.iter_mut().zip(b.iter()) {
             take_stencils(o, &t[..n], &t[nu..n + nu], &t[2 * nu..n + 2 * nu]);
         }
-        let [x, y, z] = &*oc;
-        for (o, (x, (y, z))) in out[..n].iter_mut().zip(x.iter().zip(y.iter().zip(z))) {
-            *o = Vec3::new(*x, *y, *z);
-        }
     }
 }
 
@@ -221,18 +213,6 @@ fn cell_or_zero(block: Option<&[Real; 6]>) -> &[Real; 6] {
 fn at_least(v: &mut Vec<Real>, len: usize) {
     if v.len() < len {
         v.resize(len, 0.0);
-    }
-}
-
-/// `v` by component, in the first `v.len()` entries of `out`.
-#[inline(always)]
-fn split_components(v: &[Vec3], out: &mut [Vec<Real>; 3]) {
-    let [x, y, z] = out;
-    for c in [&mut *x, &mut *y, &mut *z] {
-        at_least(c, v.len());
-    }
-    for (p, (x, (y, z))) in v.iter().zip(x.iter_mut().zip(y.iter_mut().zip(z))) {
-        (*x, *y, *z) = (p.x, p.y, p.z);
     }
 }
 
@@ -384,9 +364,11 @@ fn take_stencils(o: &mut [Real], before: &[Real], here: &[Real], after: &[Real])
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dynamics::components::Components;
+    use crate::math::Vec3;
 
     /// Blocks and constants that differ from element to element, and a vector to apply them to.
-    fn columns(nu: usize, nv: usize) -> (StiffnessColumns, Vec<Vec3>, Vec<Vec3>) {
+    fn columns(nu: usize, nv: usize) -> (StiffnessColumns, Components, Components) {
         let n = nu * nv;
         let springs = nv * (nu - 1) + nu * (nv - 1) + 2 * (nu - 1) * (nv - 1);
         let blocks: Vec<[Real; 6]> = (0..springs)
@@ -396,14 +378,17 @@ mod tests {
         let bend: Vec<Real> = (0..bends).map(|b| 1.0 + (b as Real).cos()).collect();
         let mut c = StiffnessColumns::default();
         c.fill(nu, nv, &blocks, &bend);
-        let p = (0..n)
+        let p: Vec<Vec3> = (0..n)
             .map(|i| {
                 let t = i as Real;
                 Vec3::new(t.cos(), (2.0 * t).sin(), (0.5 * t).cos() * 1e3)
             })
             .collect();
-        let out = (0..n).map(|i| Vec3::repeat(i as Real * 1e-3)).collect();
-        (c, p, out)
+        let out: Vec<Vec3> = (0..n).map(|i| Vec3::repeat(i as Real * 1e-3)).collect();
+        let (mut pc, mut oc) = (Components::default(), Components::default());
+        pc.copy_from_vec3s(&p);
+        oc.copy_from_vec3s(&out);
+        (c, pc, oc)
     }
 
     /// The copy the machine runs and the target's portable one agree to the bit, and so do a
@@ -414,13 +399,15 @@ mod tests {
         for (nu, nv) in [(20, 20), (2, 2), (2, 5), (5, 2), (3, 3), (7, 4), (13, 9)] {
             let (c, p, out) = columns(nu, nv);
             let mut dispatched = out.clone();
-            c.apply(&p, &mut dispatched, &mut shared);
+            c.apply(p.parts(), dispatched.parts_mut(), &mut shared);
             let mut portable = out;
-            c.apply_columns(&p, &mut portable, &mut StiffnessScratch::default());
-            let bits = |v: &[Vec3]| -> Vec<[u64; 3]> {
-                v.iter()
-                    .map(|x| [x.x.to_bits(), x.y.to_bits(), x.z.to_bits()])
-                    .collect()
+            c.apply_columns(
+                p.parts(),
+                portable.parts_mut(),
+                &mut StiffnessScratch::default(),
+            );
+            let bits = |v: &Components| -> Vec<u64> {
+                v.0.iter().flatten().map(|x| x.to_bits()).collect()
             };
             assert_eq!(bits(&dispatched), bits(&portable), "{nu}x{nv}");
         }

@@ -1,5 +1,8 @@
+use std::cell::RefCell;
+
 use crate::math::{Mat3, Real, Vec3};
 
+use super::components::{dot, dot_terms, masked, sum_from_zero, Components, Masks};
 use super::multigrid::Multigrid;
 use super::springs::SpringSet;
 use super::stiffness::{StiffnessColumns, STIFFNESS_SCRATCH};
@@ -21,6 +24,15 @@ pub(crate) enum Constraint {
 }
 
 impl Constraint {
+    /// Per component, the bit mask that keeps (all ones) or zeroes it.
+    fn masks(self) -> [u64; 3] {
+        match self {
+            Constraint::Free => [u64::MAX; 3],
+            Constraint::Ground => [u64::MAX, 0, u64::MAX],
+            Constraint::Fixed => [0; 3],
+        }
+    }
+
     #[inline]
     pub(crate) fn filter(self, v: Vec3) -> Vec3 {
         match self {
@@ -64,9 +76,14 @@ pub(crate) struct ImplicitSystem {
     /// Per particle, the multigrid smoother's block: A's diagonal block plus
     /// `SMOOTHER_OFF_DIAGONAL` times the absolute row sums of the off-diagonal blocks.
     pub smoother_blocks: Vec<Mat3>,
-    /// The smoother's blocks inverted on the free components (`prepare_smoother`).
-    pub smoother: Vec<Mat3>,
+    /// The smoother's blocks inverted on the free components (`prepare_smoother`), by
+    /// entry, row by row: `smoother[3 i + j]` holds every particle's entry `(i, j)`.
+    smoother: [Vec<Real>; 9],
     pub constraint: Vec<Constraint>,
+    /// `constraint` as component masks (`prepare_solve`).
+    masks: Masks,
+    /// `inv_diag` by component (`prepare_solve`).
+    jacobi: Components,
 }
 
 /// An attractor's part of A: `wᵢ wⱼ B` between corners `i` and `j` of its triangle, where
@@ -88,10 +105,48 @@ pub(crate) struct SolveStats {
 /// Reusable vectors for the conjugate-gradient solve.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct CgScratch {
-    r: Vec<Vec3>,
-    c: Vec<Vec3>,
-    q: Vec<Vec3>,
-    s: Vec<Vec3>,
+    b: Components,
+    x: Components,
+    r: Components,
+    c: Components,
+    q: Components,
+    s: Components,
+}
+
+thread_local! {
+    /// Per thread, for the products on `Vec3`s (`apply`, `apply_stiffness`), which convert.
+    static VEC3_SCRATCH: RefCell<(Components, Components)> = RefCell::default();
+}
+
+/// `rᵢ · (dᵢ ∘ rᵢ)` for every particle, in the order `Vec3`'s products take their terms.
+fn jacobi_terms<'a>(r: &'a Components, d: &'a Components) -> impl Iterator<Item = Real> + 'a {
+    let ([r0, r1, r2], [d0, d1, d2]) = (r.parts(), d.parts());
+    let n = r0.len();
+    let (r1, r2, d0, d1, d2) = (&r1[..n], &r2[..n], &d0[..n], &d1[..n], &d2[..n]);
+    (0..n).map(move |i| r0[i] * (r0[i] * d0[i]) + r1[i] * (r1[i] * d1[i]) + r2[i] * (r2[i] * d2[i]))
+}
+
+/// One component of a product with per-particle 3×3 blocks, `w` that row of every block:
+/// `z = w₀ v₀ + w₁ v₁ + w₂ v₂`, masked, or added to `z` without a mask. In the order
+/// `Mat3 * Vec3` takes its terms. Slices of distinct arguments do not overlap, which lets the
+/// loop vectorise.
+#[inline(always)]
+fn row_products(z: &mut [Real], w: [&[Real]; 3], v: [&[Real]; 3], mask: Option<&[u64]>) {
+    let n = z.len();
+    let ([w0, w1, w2], [v0, v1, v2]) = (w.map(|a| &a[..n]), v.map(|a| &a[..n]));
+    match mask {
+        Some(m) => {
+            let m = &m[..n];
+            for i in 0..n {
+                z[i] = masked(w0[i] * v0[i] + w1[i] * v1[i] + w2[i] * v2[i], m[i]);
+            }
+        }
+        None => {
+            for i in 0..n {
+                z[i] += w0[i] * v0[i] + w1[i] * v1[i] + w2[i] * v2[i];
+            }
+        }
+    }
 }
 
 /// The symmetric block `[xx, xy, xz, yy, yz, zz]` times `v`.
@@ -102,11 +157,6 @@ fn block_mul(m: &[Real; 6], v: Vec3) -> Vec3 {
         m[1] * v.x + m[3] * v.y + m[4] * v.z,
         m[2] * v.x + m[4] * v.y + m[5] * v.z,
     )
-}
-
-#[inline]
-fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
-    a.iter().zip(b).map(|(x, y)| x.dot(y)).sum()
 }
 
 impl ImplicitSystem {
@@ -151,45 +201,55 @@ impl ImplicitSystem {
         self.attraction.clear();
     }
 
-    /// Zeroes the constrained components of `v`.
-    pub fn filter(&self, v: &mut [Vec3]) {
-        for (x, k) in v.iter_mut().zip(&self.constraint) {
-            *x = k.filter(*x);
+    /// The constraints as component masks (`prepare_solve` first).
+    pub fn masks(&self) -> &[Vec<u64>; 3] {
+        &self.masks.0
+    }
+
+    /// Zeroes the constrained components of `v` (`prepare_solve` first).
+    #[inline(always)]
+    pub fn filter(&self, v: &mut Components) {
+        for (c, m) in v.0.iter_mut().zip(&self.masks.0) {
+            for (x, &m) in c.iter_mut().zip(m) {
+                *x = masked(*x, m);
+            }
         }
     }
 
     /// `t = r − A z`, filtered.
-    pub fn residual(&self, r: &[Vec3], z: &[Vec3], t: &mut [Vec3]) {
-        self.apply(z, t);
-        for ((ti, ri), k) in t.iter_mut().zip(r).zip(&self.constraint) {
-            *ti = k.filter(ri - *ti);
+    #[inline(always)]
+    pub fn residual(&self, r: &Components, z: &Components, t: &mut Components) {
+        self.apply_components(z, t);
+        for ((t, r), m) in t.0.iter_mut().zip(&r.0).zip(&self.masks.0) {
+            for ((t, r), &m) in t.iter_mut().zip(r).zip(m) {
+                *t = masked(r - *t, m);
+            }
         }
     }
 
     /// `z = S r`: one smoothing sweep from zero.
-    pub fn smooth_from_zero(&self, r: &[Vec3], z: &mut [Vec3]) {
-        for ((zi, ri), (w, k)) in z
-            .iter_mut()
-            .zip(r)
-            .zip(self.smoother.iter().zip(&self.constraint))
-        {
-            *zi = k.filter(w * ri);
+    #[inline(always)]
+    pub fn smooth_from_zero(&self, r: &Components, z: &mut Components) {
+        let w = &self.smoother;
+        for ((k, zk), m) in z.0.iter_mut().enumerate().zip(&self.masks.0) {
+            let row = [&w[3 * k][..], &w[3 * k + 1], &w[3 * k + 2]];
+            row_products(zk, row, r.parts(), Some(m));
         }
     }
 
     /// `z += S t` for a filtered residual `t`.
-    pub fn smooth(&self, t: &[Vec3], z: &mut [Vec3]) {
-        for ((zi, ti), w) in z.iter_mut().zip(t).zip(&self.smoother) {
-            *zi += w * ti;
+    #[inline(always)]
+    pub fn smooth(&self, t: &Components, z: &mut Components) {
+        let w = &self.smoother;
+        for (k, zk) in z.0.iter_mut().enumerate() {
+            let row = [&w[3 * k][..], &w[3 * k + 1], &w[3 * k + 2]];
+            row_products(zk, row, t.parts(), None);
         }
     }
 
     /// `rᵀ D⁻¹ r` for a filtered `r`: the squared residual in the Jacobi norm.
-    fn jacobi_norm2(&self, r: &[Vec3]) -> Real {
-        r.iter()
-            .zip(&self.inv_diag)
-            .map(|(ri, inv)| ri.dot(&ri.component_mul(inv)))
-            .sum()
+    fn jacobi_norm2(&self, r: &Components) -> Real {
+        jacobi_terms(r, &self.jacobi).sum()
     }
 
     /// Euclidean norm of the unconstrained components of `v`.
@@ -203,34 +263,63 @@ impl ImplicitSystem {
 
     /// `out = A p`.
     pub fn apply(&self, p: &[Vec3], out: &mut [Vec3]) {
-        for ((o, x), &d) in out.iter_mut().zip(p).zip(&self.diag) {
-            *o = x * d;
-        }
-        for ((o, x), &(c, n)) in out.iter_mut().zip(p).zip(&self.drag) {
-            *o += n * (c * n.dot(x));
-        }
-        for ((o, x), &c) in out.iter_mut().zip(p).zip(&self.friction) {
-            o.x += c * x.x;
-            o.z += c * x.z;
-        }
-        self.apply_stiffness(p, out);
+        VEC3_SCRATCH.with_borrow_mut(|(pc, oc)| {
+            pc.copy_from_vec3s(p);
+            oc.zeros(p.len());
+            self.apply_components(pc, oc);
+            oc.write_vec3s(out);
+        });
     }
 
     /// `out += h² K p`, where K = −∂f/∂x is the (positive semi-definite) stiffness.
     pub fn apply_stiffness(&self, p: &[Vec3], out: &mut [Vec3]) {
-        STIFFNESS_SCRATCH.with_borrow_mut(|scratch| {
-            self.stiffness.apply(p, out, scratch);
+        VEC3_SCRATCH.with_borrow_mut(|(pc, oc)| {
+            pc.copy_from_vec3s(p);
+            oc.copy_from_vec3s(out);
+            self.add_stiffness(pc, oc);
+            oc.write_vec3s(out);
         });
-        for ((o, x), m) in out.iter_mut().zip(p).zip(&self.attraction_diag) {
-            *o += block_mul(m, *x);
+    }
+
+    /// `out = A p` by component.
+    #[inline(always)]
+    fn apply_components(&self, p: &Components, out: &mut Components) {
+        let d = &self.diag[..];
+        for (o, x) in out.0.iter_mut().zip(&p.0) {
+            o.clear();
+            o.extend(x.iter().zip(d).map(|(x, d)| x * d));
+        }
+        for (i, &(c, n)) in self.drag.iter().enumerate() {
+            let s = c * n.dot(&p.at(i));
+            out.add_at(i, n * s);
+        }
+        if !self.friction.is_empty() {
+            let [x, _, z] = p.parts();
+            let [ox, _, oz] = out.parts_mut();
+            for (o, x) in [(ox, x), (oz, z)] {
+                for ((o, x), c) in o.iter_mut().zip(x).zip(&self.friction) {
+                    *o += c * x;
+                }
+            }
+        }
+        self.add_stiffness(p, out);
+    }
+
+    /// `out += h² K p` by component.
+    fn add_stiffness(&self, p: &Components, out: &mut Components) {
+        STIFFNESS_SCRATCH.with_borrow_mut(|scratch| {
+            self.stiffness.apply(p.parts(), out.parts_mut(), scratch);
+        });
+        for (i, m) in self.attraction_diag.iter().enumerate() {
+            out.add_at(i, block_mul(m, p.at(i)));
         }
         for t in &self.attraction_unfolded {
             let [a, b, c] = t.corners.map(|i| i as usize);
             let [wa, wb, wc] = t.weights;
-            let y = block_mul(&t.block, p[a] * wa + p[b] * wb + p[c] * wc);
-            out[a] += y * wa;
-            out[b] += y * wb;
-            out[c] += y * wc;
+            let y = block_mul(&t.block, p.at(a) * wa + p.at(b) * wb + p.at(c) * wc);
+            out.add_at(a, y * wa);
+            out.add_at(b, y * wb);
+            out.add_at(c, y * wc);
         }
     }
 
@@ -371,48 +460,65 @@ impl ImplicitSystem {
     /// become zero, so the smoother leaves constrained components alone and is the exact
     /// inverse of each block on the rest.
     pub fn prepare_smoother(&mut self) {
-        self.smoother.clear();
-        self.smoother
-            .extend(
-                self.smoother_blocks
-                    .iter()
-                    .zip(&self.constraint)
-                    .map(|(m, k)| match k {
-                        Constraint::Free => m.try_inverse().unwrap_or_else(Mat3::zeros),
-                        Constraint::Ground => {
-                            // The x–z block alone.
-                            let det = m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(2, 0)];
-                            if det > 0.0 {
-                                Mat3::new(
-                                    m[(2, 2)] / det,
-                                    0.0,
-                                    -m[(0, 2)] / det,
-                                    0.0,
-                                    0.0,
-                                    0.0,
-                                    -m[(2, 0)] / det,
-                                    0.0,
-                                    m[(0, 0)] / det,
-                                )
-                            } else {
-                                Mat3::zeros()
-                            }
-                        }
-                        Constraint::Fixed => Mat3::zeros(),
-                    }),
-            );
+        self.smoother.iter_mut().for_each(Vec::clear);
+        let inverses = self
+            .smoother_blocks
+            .iter()
+            .zip(&self.constraint)
+            .map(|(m, k)| match k {
+                Constraint::Free => m.try_inverse().unwrap_or_else(Mat3::zeros),
+                Constraint::Ground => {
+                    // The x–z block alone.
+                    let det = m[(0, 0)] * m[(2, 2)] - m[(0, 2)] * m[(2, 0)];
+                    if det > 0.0 {
+                        Mat3::new(
+                            m[(2, 2)] / det,
+                            0.0,
+                            -m[(0, 2)] / det,
+                            0.0,
+                            0.0,
+                            0.0,
+                            -m[(2, 0)] / det,
+                            0.0,
+                            m[(0, 0)] / det,
+                        )
+                    } else {
+                        Mat3::zeros()
+                    }
+                }
+                Constraint::Fixed => Mat3::zeros(),
+            });
+        for w in inverses {
+            for (k, entry) in self.smoother.iter_mut().enumerate() {
+                entry.push(w[(k / 3, k % 3)]);
+            }
+        }
+    }
+
+    /// Lays out the constraints and the Jacobi diagonal by component for the solve and the
+    /// smoother: after the constraints and the friction are set, before `solve`.
+    pub fn prepare_solve(&mut self) {
+        for (k, m) in self.masks.0.iter_mut().enumerate() {
+            m.clear();
+            m.extend(self.constraint.iter().map(|c| c.masks()[k]));
+        }
+        self.jacobi.copy_from_vec3s(&self.inv_diag);
     }
 
     /// `z = M r` for a filtered `r`: the multigrid V-cycle where the grid has coarse levels,
     /// Jacobi otherwise.
-    fn precondition(&self, mg: &mut Multigrid, r: &[Vec3], z: &mut [Vec3]) {
+    #[inline(always)]
+    fn precondition(&self, mg: &mut Multigrid, r: &Components, z: &mut Components) {
         if mg.is_empty() {
-            for ((zi, ri), (inv, k)) in z
-                .iter_mut()
-                .zip(r)
-                .zip(self.inv_diag.iter().zip(&self.constraint))
+            for (((z, r), d), m) in
+                z.0.iter_mut()
+                    .zip(&r.0)
+                    .zip(&self.jacobi.0)
+                    .zip(&self.masks.0)
             {
-                *zi = k.filter(ri.component_mul(inv));
+                for (((z, r), d), &m) in z.iter_mut().zip(r).zip(d).zip(m) {
+                    *z = masked(r * d, m);
+                }
             }
         } else {
             mg.precondition(self, r, z);
@@ -421,8 +527,11 @@ impl ImplicitSystem {
 
     /// Solves `A Δv = b` for the free components, with the constrained components of `dv` held at
     /// the values it comes in with (Baraff & Witkin's filtered PCG), preconditioned by `mg`
-    /// (whose coarse levels must be linearised and constrained like this system). Stops when the
-    /// residual in the Jacobi norm falls below `tol` relative to the right-hand side's.
+    /// (whose coarse levels must be linearised and constrained like this system, and
+    /// `prepare_solve` run on every level). Stops when the residual in the Jacobi norm falls
+    /// below `tol` relative to the right-hand side's.
+    /// Compiled for AVX2 where the machine has it, which gives the same result to the bit (as
+    /// `stiffness.rs` explains).
     pub fn solve(
         &self,
         mg: &mut Multigrid,
@@ -432,19 +541,61 @@ impl ImplicitSystem {
         max_iterations: u32,
         cg: &mut CgScratch,
     ) -> SolveStats {
-        let n = b.len();
-        for v in [&mut cg.r, &mut cg.c, &mut cg.q, &mut cg.s] {
-            v.resize(n, Vec3::zeros());
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { self.solve_avx2(mg, b, dv, tol, max_iterations, cg) };
         }
-        let CgScratch { r, c, q, s } = cg;
+        self.solve_with(mg, b, dv, tol, max_iterations, cg)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn solve_avx2(
+        &self,
+        mg: &mut Multigrid,
+        b: &[Vec3],
+        dv: &mut [Vec3],
+        tol: Real,
+        max_iterations: u32,
+        cg: &mut CgScratch,
+    ) -> SolveStats {
+        self.solve_with(mg, b, dv, tol, max_iterations, cg)
+    }
+
+    #[inline(always)]
+    fn solve_with(
+        &self,
+        mg: &mut Multigrid,
+        b: &[Vec3],
+        dv: &mut [Vec3],
+        tol: Real,
+        max_iterations: u32,
+        cg: &mut CgScratch,
+    ) -> SolveStats {
+        let n = b.len();
+        debug_assert_eq!(self.masks.0[0].len(), n, "prepare_solve first");
+        let CgScratch {
+            b: bc,
+            x,
+            r,
+            c,
+            q,
+            s,
+        } = cg;
+        bc.copy_from_vec3s(b);
+        x.copy_from_vec3s(dv);
+        for v in [&mut *c, &mut *q, &mut *s] {
+            v.zeros(n);
+        }
         // The stopping test compares the residual with the right-hand side, both measured in
         // the Jacobi norm `rᵀ D⁻¹ r` whatever preconditions the solve, so that `tol` means what
         // it means for plain Jacobi-preconditioned CG and a stronger preconditioner changes
         // only the cost, not the accuracy.
-        r.copy_from_slice(b);
+        r.clone_from(bc);
         self.filter(r);
         let threshold = tol * tol * self.jacobi_norm2(r);
-        self.residual(b, dv, r);
+        self.residual(bc, x, r);
         let mut stats = SolveStats {
             iterations: 0,
             converged: self.jacobi_norm2(r) <= threshold,
@@ -455,28 +606,22 @@ impl ImplicitSystem {
         self.precondition(mg, r, c);
         let mut delta = dot(r, c);
         while !stats.converged && stats.iterations < max_iterations {
-            self.apply(c, q);
-            let mut cq = 0.0;
-            for ((qi, ci), k) in q.iter_mut().zip(c.iter()).zip(&self.constraint) {
-                *qi = k.filter(*qi);
-                cq += ci.dot(qi);
-            }
+            self.apply_components(c, q);
+            self.filter(q);
+            let cq = sum_from_zero(dot_terms(c, q));
             if cq <= 0.0 || !cq.is_finite() {
                 break;
             }
             let alpha = delta / cq;
-            let mut residual = 0.0;
-            for ((((x, ci), ri), qi), inv) in dv
-                .iter_mut()
-                .zip(c.iter())
-                .zip(r.iter_mut())
-                .zip(q.iter())
-                .zip(&self.inv_diag)
-            {
-                *x += ci * alpha;
-                *ri -= qi * alpha;
-                residual += ri.dot(&ri.component_mul(inv));
+            for ((x, c), (r, q)) in x.0.iter_mut().zip(&c.0).zip(r.0.iter_mut().zip(&q.0)) {
+                for (x, c) in x.iter_mut().zip(c) {
+                    *x += c * alpha;
+                }
+                for (r, q) in r.iter_mut().zip(q) {
+                    *r -= q * alpha;
+                }
             }
+            let residual = sum_from_zero(jacobi_terms(r, &self.jacobi));
             stats.iterations += 1;
             stats.converged = residual <= threshold;
             if stats.converged {
@@ -486,10 +631,13 @@ impl ImplicitSystem {
             let delta_old = delta;
             delta = dot(r, s);
             let beta = delta / delta_old;
-            for (ci, si) in c.iter_mut().zip(s.iter()) {
-                *ci = si + *ci * beta;
+            for (c, s) in c.0.iter_mut().zip(&s.0) {
+                for (c, s) in c.iter_mut().zip(s) {
+                    *c = s + *c * beta;
+                }
             }
         }
+        x.write_vec3s(dv);
         stats
     }
 }
