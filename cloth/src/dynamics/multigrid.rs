@@ -364,7 +364,7 @@ fn vcycle(
         unsafe { vcycle_avx2(system, r, z, t, coarse) };
         return;
     }
-    vcycle_with(system, r, z, t, coarse, vcycle_with_portable);
+    vcycle_with(system, r, z, t, coarse, vcycle);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -379,16 +379,6 @@ fn vcycle_avx2(
     vcycle_with(system, r, z, t, coarse, |s, r, z, t, c| {
         vcycle_avx2(s, r, z, t, c)
     });
-}
-
-fn vcycle_with_portable(
-    system: &ImplicitSystem,
-    r: &Components,
-    z: &mut Components,
-    t: &mut Components,
-    coarse: &mut [Level],
-) {
-    vcycle_with(system, r, z, t, coarse, vcycle_with_portable);
 }
 
 /// The V-cycle's body, `recurse` the cycle on the coarse levels.

@@ -71,8 +71,8 @@ pub(crate) struct ImplicitSystem {
     attraction_diag: Vec<[Real; 6]>,
     /// The attraction terms whose corners are not joined by springs, applied one by one.
     attraction_unfolded: Vec<AttractionTerm>,
-    /// Jacobi preconditioner: the inverse of A's diagonal, per particle and axis.
-    pub inv_diag: Vec<Vec3>,
+    /// Jacobi preconditioner: the inverse of A's diagonal, per particle and axis, by component.
+    pub inv_diag: Components,
     /// Per particle, the multigrid smoother's block: A's diagonal block plus
     /// `SMOOTHER_OFF_DIAGONAL` times the absolute row sums of the off-diagonal blocks.
     pub smoother_blocks: Vec<Mat3>,
@@ -82,8 +82,6 @@ pub(crate) struct ImplicitSystem {
     pub constraint: Vec<Constraint>,
     /// `constraint` as component masks (`prepare_solve`).
     masks: Masks,
-    /// `inv_diag` by component (`prepare_solve`).
-    jacobi: Components,
 }
 
 /// An attractor's part of A: `wᵢ wⱼ B` between corners `i` and `j` of its triangle, where
@@ -249,7 +247,7 @@ impl ImplicitSystem {
 
     /// `rᵀ D⁻¹ r` for a filtered `r`: the squared residual in the Jacobi norm.
     fn jacobi_norm2(&self, r: &Components) -> Real {
-        jacobi_terms(r, &self.jacobi).sum()
+        jacobi_terms(r, &self.inv_diag).sum()
     }
 
     /// Euclidean norm of the unconstrained components of `v`.
@@ -265,7 +263,6 @@ impl ImplicitSystem {
     pub fn apply(&self, p: &[Vec3], out: &mut [Vec3]) {
         VEC3_SCRATCH.with_borrow_mut(|(pc, oc)| {
             pc.copy_from_vec3s(p);
-            oc.zeros(p.len());
             self.apply_components(pc, oc);
             oc.write_vec3s(out);
         });
@@ -368,14 +365,16 @@ impl ImplicitSystem {
     pub fn set_friction(&mut self, friction: impl Iterator<Item = Real>) {
         self.friction.clear();
         self.friction.extend(friction);
-        for ((&c, inv), block) in self
+        let [inv_x, _, inv_z] = self.inv_diag.parts_mut();
+        for (((&c, x), z), block) in self
             .friction
             .iter()
-            .zip(&mut self.inv_diag)
+            .zip(inv_x)
+            .zip(inv_z)
             .zip(&mut self.smoother_blocks)
         {
-            inv.x = 1.0 / (1.0 / inv.x + c);
-            inv.z = 1.0 / (1.0 / inv.z + c);
+            *x = 1.0 / (1.0 / *x + c);
+            *z = 1.0 / (1.0 / *z + c);
             block[(0, 0)] += c;
             block[(2, 2)] += c;
         }
@@ -442,9 +441,10 @@ impl ImplicitSystem {
                 off[i as usize] += rows * (w.abs() * others);
             }
         }
-        self.inv_diag.clear();
-        self.inv_diag
-            .extend(diag.iter().map(|d| d.diagonal().map(|v| 1.0 / v)));
+        for (k, inv) in self.inv_diag.0.iter_mut().enumerate() {
+            inv.clear();
+            inv.extend(diag.iter().map(|d| 1.0 / d[(k, k)]));
+        }
         // The off-diagonal blocks E satisfy −D₁ ≤ E ≤ D₁ with D₁ their row sums, so
         // A ≤ B + D₁ and the sweep with B + D₁/2 is convergent (2 (B + D₁/2) − A > 0); where D₁
         // is small the sweep is nearly an exact block solve.
@@ -495,14 +495,13 @@ impl ImplicitSystem {
         }
     }
 
-    /// Lays out the constraints and the Jacobi diagonal by component for the solve and the
-    /// smoother: after the constraints and the friction are set, before `solve`.
+    /// Lays out the constraints as component masks for the solve and the smoother: after the
+    /// constraints are set, before `solve`.
     pub fn prepare_solve(&mut self) {
         for (k, m) in self.masks.0.iter_mut().enumerate() {
             m.clear();
             m.extend(self.constraint.iter().map(|c| c.masks()[k]));
         }
-        self.jacobi.copy_from_vec3s(&self.inv_diag);
     }
 
     /// `z = M r` for a filtered `r`: the multigrid V-cycle where the grid has coarse levels,
@@ -513,7 +512,7 @@ impl ImplicitSystem {
             for (((z, r), d), m) in
                 z.0.iter_mut()
                     .zip(&r.0)
-                    .zip(&self.jacobi.0)
+                    .zip(&self.inv_diag.0)
                     .zip(&self.masks.0)
             {
                 for (((z, r), d), &m) in z.iter_mut().zip(r).zip(d).zip(m) {
@@ -621,7 +620,7 @@ impl ImplicitSystem {
                     *r -= q * alpha;
                 }
             }
-            let residual = sum_from_zero(jacobi_terms(r, &self.jacobi));
+            let residual = sum_from_zero(jacobi_terms(r, &self.inv_diag));
             stats.iterations += 1;
             stats.converged = residual <= threshold;
             if stats.converged {
@@ -730,7 +729,7 @@ mod tests {
         let block = Mat3::new(b[0], b[1], b[2], b[1], b[3], b[4], b[2], b[4], b[5]);
         for p in 0..16 {
             let mut expected = without[p];
-            let mut diag = inv_before[p].map(|d| 1.0 / d);
+            let mut diag = inv_before.at(p).map(|d| 1.0 / d);
             for (&i, &wi) in term.corners.iter().zip(&term.weights) {
                 if i as usize != p {
                     continue;
@@ -747,7 +746,7 @@ mod tests {
             );
             let inv = diag.map(|d| 1.0 / d);
             assert!(
-                (system.inv_diag[p] - inv).norm() < 1e-12 * inv.norm(),
+                (system.inv_diag.at(p) - inv).norm() < 1e-12 * inv.norm(),
                 "diag {p}"
             );
         }
