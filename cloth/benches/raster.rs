@@ -21,9 +21,9 @@ fn folded_cloth(grid: &ClothGrid, phase: Real) -> Vec<Vec3> {
     });
     for (i, p) in positions.iter_mut().enumerate() {
         let (u, v) = grid.uv(i);
-        let lift = 0.4 * (u * v).powi(2) + 0.12 * (PI * (u + phase)).sin().max(0.0) * (1.0 - v);
-        p.y = lift + 0.05 * (3.0 * PI * v + phase).sin().abs();
-        p.x += 0.06 * (2.0 * PI * v + phase).sin();
+        let lift = 0.4 * (u * v).powi(2) + 0.12 * libm::sin(PI * (u + phase)).max(0.0) * (1.0 - v);
+        p.y = lift + 0.05 * libm::sin(3.0 * PI * v + phase).abs();
+        p.x += 0.06 * libm::sin(2.0 * PI * v + phase);
     }
     positions
 }

@@ -43,13 +43,14 @@ fn reference_run(n: usize, jerk: bool, mut before_frame: impl FnMut(&mut Simulat
 }
 
 /// Fingerprints of `reference_run` without attractors, for (grid side, jerk). They were
-/// taken again when ground friction moved into the solve, and those of the multigrid sides
-/// (12 and up) when its coarse levels took the friction; until then they were those of the
-/// simulator before attractors were added (commit 15b69ce).
+/// taken again when ground friction moved into the solve, those of the multigrid sides (12
+/// and up) when its coarse levels took the friction, and all when the friction's tangential
+/// speed became a square root instead of the C library's `hypot`; until then they were those
+/// of the simulator before attractors were added (commit 15b69ce).
 const BEFORE_ATTRACTORS: [(usize, bool, u64); 3] = [
-    (9, false, 0x0bfb_f678_10e8_5a59),
-    (20, false, 0x4a6e_4596_88ab_0239),
-    (12, true, 0x672e_b30b_83ec_167f),
+    (9, false, 0xc841_6c44_a976_2c86),
+    (20, false, 0x2dab_def6_1a5b_3fe8),
+    (12, true, 0xef5d_ecea_f03f_4c6f),
 ];
 
 #[test]

@@ -369,7 +369,7 @@ fn a_millimetre_of_corner_noise_moves_the_lift_corner_clip_by_millimetres() {
             .map(|(f, points)| {
                 let a = 1.7 * f as Real + phase;
                 let offset = if f > 8 {
-                    Vec3::new(a.sin(), 0.0, a.cos()) * 0.001
+                    Vec3::new(libm::sin(a), 0.0, libm::cos(a)) * 0.001
                 } else {
                     Vec3::zeros()
                 };

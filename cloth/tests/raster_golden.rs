@@ -15,8 +15,8 @@ fn bent_cloth() -> (Vec<Vec3>, Vec<[u32; 3]>) {
     let mut positions = grid.flat_positions(&Pose::default());
     for (i, p) in positions.iter_mut().enumerate() {
         let (u, v) = grid.uv(i);
-        p.y = 0.35 * (std::f64::consts::PI * u).sin() * (1.0 - v) + 0.3 * v * v * v;
-        p.x += 0.08 * (2.0 * std::f64::consts::PI * v).sin();
+        p.y = 0.35 * libm::sin(std::f64::consts::PI * u) * (1.0 - v) + 0.3 * v * v * v;
+        p.x += 0.08 * libm::sin(2.0 * std::f64::consts::PI * v);
     }
     (positions, grid.triangles())
 }

@@ -190,14 +190,15 @@ fn fold(n: usize, self_collision: Option<SelfCollisionParams>) -> FoldReport {
 }
 
 /// Fingerprints of runs with self-collision off: the fold at 12×12 and 20×20. They were
-/// taken again when ground friction moved into the solve and when the multigrid's coarse
-/// levels took the friction; until then they were those of the simulator before
+/// taken again when ground friction moved into the solve, when the multigrid's coarse levels
+/// took the friction, and when the friction's tangential speed became a square root instead
+/// of the C library's `hypot`; until then they were those of the simulator before
 /// self-collision existed (commit 2691d87).
 const BEFORE_SELF_COLLISION: [(usize, u64); 2] =
-    [(12, 0x9ea7_8dcd_5f8b_8415), (20, 0x04f7_2d2c_c3ef_64c7)];
+    [(12, 0x383d_0b96_a261_3819), (20, 0xbd02_06b7_67d0_f5c1)];
 
 /// The same for the positions after all 100 frames of the lift-corner preset.
-const LIFT_CORNER_BEFORE: u64 = 0x280d_aada_6bd6_7d64;
+const LIFT_CORNER_BEFORE: u64 = 0x32e1_2d5a_256a_ad4c;
 
 #[test]
 fn self_collision_off_is_bit_identical_to_before() {

@@ -146,8 +146,8 @@ proptest! {
         substeps in 1u32..5,
         scenario in prop_oneof![Just(Scenario::Jerk), Just(Scenario::Drop), Just(Scenario::LiftAndDrop)],
     ) {
-        let stretch = 10f64.powf(log_stretch);
-        let fabric = Fabric { stretch, shear: stretch / 10.0, bend: 10f64.powf(log_bend), damping, ..Fabric::default() };
+        let stretch = libm::pow(10.0, log_stretch);
+        let fabric = Fabric { stretch, shear: stretch / 10.0, bend: libm::pow(10.0, log_bend), damping, ..Fabric::default() };
         prop_assert!(run(fabric, substeps, scenario).is_ok());
     }
 }

@@ -24,7 +24,7 @@ fn solve<E: Evaluator>(variables: Vec<Variable>, config: AppsConfig, evaluator: 
 fn scaled_error(result: &AppsResult, variables: &[Variable], expected: &[f64]) -> f64 {
     let scale = |v: &Variable, x: f64| {
         if v.log {
-            (x.log10() - v.lower.log10()) / (v.upper.log10() - v.lower.log10())
+            (libm::log10(x) - libm::log10(v.lower)) / (libm::log10(v.upper) - libm::log10(v.lower))
         } else {
             (x - v.lower) / (v.upper - v.lower)
         }
@@ -187,7 +187,7 @@ fn log_scaled_variable_spanning_six_decades() {
         {
             seen.fetch_add(1, Ordering::SeqCst);
         }
-        EvalOutcome::Value((x[0].log10() + 3.0).powi(2) + (x[1] - 0.25).powi(2))
+        EvalOutcome::Value((libm::log10(x[0]) + 3.0).powi(2) + (x[1] - 0.25).powi(2))
     };
     let config = tolerance(1e-4);
     let result = solve(
@@ -202,7 +202,7 @@ fn log_scaled_variable_spanning_six_decades() {
         &[1e-3, 0.25],
         2.0 * config.step_tolerance,
     );
-    let decades = (result.best_x[0].log10() + 3.0).abs();
+    let decades = (libm::log10(result.best_x[0]) + 3.0).abs();
     assert!(
         decades < 6.0 * 2.0 * config.step_tolerance,
         "off by {decades:.3e} decades"

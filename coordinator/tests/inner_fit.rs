@@ -112,7 +112,7 @@ fn the_pose_search_finds_where_the_cloth_lies() {
     let close = symmetric_poses(&data.scene, &found.pose)
         .into_iter()
         .any(|p| {
-            let d = (p.origin[0] - truth.origin[0]).hypot(p.origin[2] - truth.origin[2]);
+            let d = libm::hypot(p.origin[0] - truth.origin[0], p.origin[2] - truth.origin[2]);
             let dyaw = ((p.yaw_deg - truth.yaw_deg + 180.0).rem_euclid(360.0) - 180.0).abs();
             d < 0.01 && dyaw < 1.0
         });

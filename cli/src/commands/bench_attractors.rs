@@ -271,7 +271,7 @@ fn write_csv(path: &Path, baseline: &Point, points: &[Point], max_force: f64) ->
 /// `plots/attractors_residual.png` and `plots/attractors_vertex.png`: one line per method and
 /// law against log₁₀ k, and the no-attractor fit as a flat line.
 fn write_plots(out: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
-    let xs: Vec<f64> = points.iter().map(|p| p.stiffness.log10()).collect();
+    let xs: Vec<f64> = points.iter().map(|p| libm::log10(p.stiffness)).collect();
     let (lo, hi) = xs
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
@@ -281,7 +281,7 @@ fn write_plots(out: &Path, baseline: &Point, points: &[Point]) -> Result<()> {
         let mut series: Vec<Series> = Vec::new();
         for p in points.iter().filter(|p| p.failure.is_none()) {
             let name = format!("{} {}", p.method_name(), law_name(p.law));
-            let point = (p.stiffness.log10(), value(p));
+            let point = (libm::log10(p.stiffness), value(p));
             match series.iter_mut().find(|s| s.name == name) {
                 Some(s) => s.points.push(point),
                 None => series.push(Series {

@@ -183,7 +183,7 @@ fn perturbed(driven: &[Vec<Vec3>], sigma: f64, seed: u64) -> Vec<Vec<Vec3>> {
     let mut gauss = move || {
         // Box–Muller; 1 − u keeps the logarithm finite.
         let (u, v): (f64, f64) = (rng.gen(), rng.gen());
-        (-2.0 * (1.0 - u).ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        (-2.0 * libm::log(1.0 - u)).sqrt() * libm::cos(std::f64::consts::TAU * v)
     };
     driven
         .iter()

@@ -223,7 +223,7 @@ impl Attractor {
         // Both reciprocal forms are written so that they keep their precision near d = 0.
         match self.law {
             AttractionLaw::Linear => 0.5 * k * d2,
-            AttractionLaw::Reciprocal => 0.5 * k * (d2 / (e * e)).ln_1p(),
+            AttractionLaw::Reciprocal => 0.5 * k * libm::log1p(d2 / (e * e)),
             AttractionLaw::InverseSquare => {
                 // k (1/ε − 1/s) with s = √(d² + ε²), and s − ε = d² / (s + ε).
                 let s = (d2 + e * e).sqrt();

@@ -487,7 +487,7 @@ mod tests {
         let x: Vec<Vec3> = grid
             .flat_positions(&Default::default())
             .iter()
-            .map(|p| Vec3::new(p.x * 1.05, 0.1 * (7.0 * p.x).sin() * p.z, p.z))
+            .map(|p| Vec3::new(p.x * 1.05, 0.1 * libm::sin(7.0 * p.x) * p.z, p.z))
             .collect();
         let mut system = ImplicitSystem::default();
         system.linearise(&springs, &mass, &x, 0.01, 0.1);
@@ -512,7 +512,7 @@ mod tests {
             (0..grid.len())
                 .map(|i| {
                     let t = i as Real + seed;
-                    Vec3::new((1.3 * t).sin(), (0.7 * t).cos(), (2.9 * t).sin())
+                    Vec3::new(libm::sin(1.3 * t), libm::cos(0.7 * t), libm::sin(2.9 * t))
                 })
                 .zip(&system.constraint)
                 .map(|(v, k)| k.filter(v))
@@ -592,7 +592,7 @@ mod tests {
             let b: Vec<Vec3> = (0..n)
                 .map(|i| {
                     let t = i as Real;
-                    Vec3::new((1.3 * t).sin(), 0.0, (2.9 * t).cos()) * 1e-4
+                    Vec3::new(libm::sin(1.3 * t), 0.0, libm::cos(2.9 * t)) * 1e-4
                 })
                 .collect();
             let mut dv = vec![Vec3::zeros(); n];

@@ -299,7 +299,7 @@ impl Simulator {
                 Ok(())
             }
             Substeps::Adaptive { max } => {
-                let depth = (max.max(1) as Real).log2().floor() as u32;
+                let depth = max.max(1).ilog2();
                 self.advance_adaptive(frame_dt, &path, 0.0, 1.0, depth)
             }
         }
@@ -512,7 +512,7 @@ impl Simulator {
             // The impulse that stops the particle's fall and holds it against its load.
             let impulse = (system.diag[i] * dv[i].y - rhs[i].y).max(0.0);
             let v = self.state.velocities[i];
-            mu * impulse / (h * v.x.hypot(v.z).max(STICK_SPEED))
+            mu * impulse / (h * tangential_speed(v).max(STICK_SPEED))
         }));
         true
     }
@@ -809,10 +809,16 @@ impl DrivenPath<'_> {
     }
 }
 
+/// The length of `v`'s tangential (x, z) part, from operations rounded the same on every machine
+/// (the C library's `hypot` is not).
+fn tangential_speed(v: Vec3) -> Real {
+    (v.x * v.x + v.z * v.z).sqrt()
+}
+
 /// Reduces the tangential (x, z) part of `v` by up to `dv_max`, stopping it rather than
 /// reversing it.
 fn friction(v: Vec3, dv_max: Real) -> Vec3 {
-    let speed = v.x.hypot(v.z);
+    let speed = tangential_speed(v);
     if speed <= dv_max {
         Vec3::new(0.0, v.y, 0.0)
     } else {

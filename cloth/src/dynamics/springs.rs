@@ -242,7 +242,7 @@ mod tests {
                 .iter()
                 .map(|p| {
                     let a = p.x / radius;
-                    Vec3::new(radius * a.sin(), radius * (1.0 - a.cos()), p.z)
+                    Vec3::new(radius * libm::sin(a), radius * (1.0 - libm::cos(a)), p.z)
                 })
                 .collect();
             let bend = SpringSet::new(&grid, &fabric).bend_energy(&x);

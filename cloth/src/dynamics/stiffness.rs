@@ -372,16 +372,16 @@ mod tests {
         let n = nu * nv;
         let springs = nv * (nu - 1) + nu * (nv - 1) + 2 * (nu - 1) * (nv - 1);
         let blocks: Vec<[Real; 6]> = (0..springs)
-            .map(|s| std::array::from_fn(|e| ((s * 6 + e) as Real * 0.37).sin()))
+            .map(|s| std::array::from_fn(|e| libm::sin((s * 6 + e) as Real * 0.37)))
             .collect();
         let bends = nv * nu.saturating_sub(2) + nu * nv.saturating_sub(2);
-        let bend: Vec<Real> = (0..bends).map(|b| 1.0 + (b as Real).cos()).collect();
+        let bend: Vec<Real> = (0..bends).map(|b| 1.0 + libm::cos(b as Real)).collect();
         let mut c = StiffnessColumns::default();
         c.fill(nu, nv, &blocks, &bend);
         let p: Vec<Vec3> = (0..n)
             .map(|i| {
                 let t = i as Real;
-                Vec3::new(t.cos(), (2.0 * t).sin(), (0.5 * t).cos() * 1e3)
+                Vec3::new(libm::cos(t), libm::sin(2.0 * t), libm::cos(0.5 * t) * 1e3)
             })
             .collect();
         let out: Vec<Vec3> = (0..n).map(|i| Vec3::repeat(i as Real * 1e-3)).collect();

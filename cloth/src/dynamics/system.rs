@@ -657,7 +657,7 @@ mod tests {
                 .flat_positions(&Default::default())
                 .iter()
                 .enumerate()
-                .map(|(i, p)| p * 1.1 + Vec3::new(0.0, 0.05 * (i as Real).sin(), 0.0))
+                .map(|(i, p)| p * 1.1 + Vec3::new(0.0, 0.05 * libm::sin(i as Real), 0.0))
                 .collect();
             let mass = vec![0.01; grid.len()];
             let mut system = ImplicitSystem::default();
@@ -666,7 +666,7 @@ mod tests {
             let v: Vec<Vec3> = (0..grid.len())
                 .map(|i| {
                     let t = i as Real;
-                    Vec3::new(t.cos(), (2.0 * t).sin(), (0.5 * t).cos())
+                    Vec3::new(libm::cos(t), libm::sin(2.0 * t), libm::cos(0.5 * t))
                 })
                 .collect();
             let mut expected = vec![Vec3::zeros(); grid.len()];
@@ -713,7 +713,7 @@ mod tests {
         system.build_preconditioner(&springs);
         let (inv_before, mut without) = (system.inv_diag.clone(), vec![Vec3::zeros(); 16]);
         let v: Vec<Vec3> = (0..16)
-            .map(|i| Vec3::new((i as Real).sin(), 1.0, (0.3 * i as Real).cos()))
+            .map(|i| Vec3::new(libm::sin(i as Real), 1.0, libm::cos(0.3 * i as Real)))
             .collect();
         system.apply(&v, &mut without);
         let term = AttractionTerm {

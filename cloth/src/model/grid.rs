@@ -22,13 +22,13 @@ impl Default for Pose {
 impl Pose {
     /// World direction of the cloth's u axis.
     pub fn u_axis(&self) -> Vec3 {
-        let (s, c) = self.yaw_deg.to_radians().sin_cos();
+        let (s, c) = libm::sincos(self.yaw_deg.to_radians());
         Vec3::new(c, 0.0, -s)
     }
 
     /// World direction of the cloth's v axis.
     pub fn v_axis(&self) -> Vec3 {
-        let (s, c) = self.yaw_deg.to_radians().sin_cos();
+        let (s, c) = libm::sincos(self.yaw_deg.to_radians());
         Vec3::new(s, 0.0, c)
     }
 }

@@ -136,7 +136,7 @@ fn wrapped_distance(p: (Real, Real), q: (Real, Real)) -> Real {
         let d = (a - b).abs();
         d.min(1.0 - d)
     };
-    d(p.0, q.0).hypot(d(p.1, q.1))
+    libm::hypot(d(p.0, q.0), d(p.1, q.1))
 }
 
 /// A random strong colour: a random hue at high saturation and a random value, so that dots

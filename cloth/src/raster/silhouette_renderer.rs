@@ -118,12 +118,16 @@ pub(crate) mod tests {
         for step in 0..60 {
             let t = step as Real * 0.37;
             let pose = Pose {
-                origin: [0.3 * t.sin() - 0.4, 0.0, 0.25 * (1.3 * t).cos() - 0.3],
+                origin: [
+                    0.3 * libm::sin(t) - 0.4,
+                    0.0,
+                    0.25 * libm::cos(1.3 * t) - 0.3,
+                ],
                 yaw_deg: 17.0 * t,
             };
             let mut pos = grid.flat_positions(&pose);
             for (i, p) in pos.iter_mut().enumerate() {
-                p.y = 0.3 * ((i as Real) * 0.7 + t).sin().abs();
+                p.y = 0.3 * libm::sin((i as Real) * 0.7 + t).abs();
             }
             // Every few steps the cloth leaves the image entirely.
             if step % 7 == 3 {

@@ -344,7 +344,7 @@ mod tests {
                 p.x -= 2.0 * over * 0.8;
                 p.y = 0.05 + 0.1 * over;
             }
-            p.y += 0.04 * (6.0 * v + phase).sin().abs();
+            p.y += 0.04 * libm::sin(6.0 * v + phase).abs();
         }
         Mesh {
             uvs: (0..grid.len()).map(|i| grid.uv(i)).collect(),
@@ -451,7 +451,7 @@ mod tests {
     /// about the world x axis.
     fn square(centre: Vec3, side: Real, tilt_deg: Real) -> Mesh {
         let grid = ClothGrid::new(3, 3, side, side);
-        let (s, c) = tilt_deg.to_radians().sin_cos();
+        let (s, c) = libm::sincos(tilt_deg.to_radians());
         let positions = grid
             .flat_positions(&Pose::default())
             .iter()

@@ -182,7 +182,7 @@ impl Validator<'_> {
         // On the flat cloth a particle lies this far from the nearest triangle it is not
         // part of (across a cell's diagonal); a thicker cloth would repel itself at rest.
         let (du, dv) = grid.spacing();
-        if thickness >= du * dv / du.hypot(dv) {
+        if thickness >= du * dv / libm::hypot(du, dv) {
             return Err(self.invalid(
                 "cloth.thickness",
                 thickness,

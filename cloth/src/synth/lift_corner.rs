@@ -146,7 +146,7 @@ fn cameras((width, height): (u32, u32)) -> Result<Vec<SceneCamera>, CameraError>
     views
         .into_iter()
         .map(|(name, azimuth_deg, dist, usage)| {
-            let (s, c) = (azimuth_deg as Real).to_radians().sin_cos();
+            let (s, c) = libm::sincos((azimuth_deg as Real).to_radians());
             let eye = TARGET + Vec3::new(1.7 * c, 1.2, 1.7 * s);
             let camera = Camera::look_at(k, dist, &eye, &TARGET, &Vec3::y(), width, height)?;
             Ok(SceneCamera {

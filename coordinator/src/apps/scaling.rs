@@ -25,7 +25,7 @@ impl Scaling {
             .variables()
             .iter()
             .map(|v| {
-                let t = |x: f64| if v.log { x.log10() } else { x };
+                let t = |x: f64| if v.log { libm::log10(x) } else { x };
                 Axis {
                     lower: v.lower,
                     upper: v.upper,
@@ -44,7 +44,7 @@ impl Scaling {
             .iter()
             .zip(x)
             .map(|(a, &x)| {
-                let t = if a.log { x.log10() } else { x };
+                let t = if a.log { libm::log10(x) } else { x };
                 ((t - a.origin) / a.span).clamp(0.0, 1.0)
             })
             .collect()
@@ -64,7 +64,7 @@ impl Scaling {
                     return a.upper;
                 }
                 let t = a.origin + u * a.span;
-                let x = if a.log { 10f64.powf(t) } else { t };
+                let x = if a.log { libm::pow(10.0, t) } else { t };
                 x.clamp(a.lower, a.upper)
             })
             .collect()

@@ -723,7 +723,7 @@ mod tests {
 
     impl FrameStepper for Lure {
         fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
-            scored(step, |_, at| (-at[0].x).exp())
+            scored(step, |_, at| libm::exp(-at[0].x))
         }
     }
 
@@ -737,7 +737,7 @@ mod tests {
     /// every turn.
     fn swing(frame: u32) -> Vec3 {
         let t = 0.4 * f64::from(frame);
-        Vec3::new(0.3 * t.sin(), 0.1 * (1.0 - t.cos()), 0.0)
+        Vec3::new(0.3 * libm::sin(t), 0.1 * (1.0 - libm::cos(t)), 0.0)
     }
 
     impl FrameStepper for Follow {
@@ -757,7 +757,7 @@ mod tests {
                 if frame < BLIND_FROM {
                     off.norm_squared()
                 } else {
-                    off.x * off.x + off.z * off.z + 0.01 * (-at[0].y).exp()
+                    off.x * off.x + off.z * off.z + 0.01 * libm::exp(-at[0].y)
                 }
             };
             scored(step, error)

@@ -80,9 +80,9 @@ pub fn estimate_pose(
     let t0 = (0.1 * current_error).max(1e-6);
     for k in 0..n {
         let s = k as Real / n as Real;
-        let lerp = |(a, b): (Real, Real)| a * (b / a).powf(s);
+        let lerp = |(a, b): (Real, Real)| a * libm::pow(b / a, s);
         let (dp, dy) = (lerp(config.position_spread), lerp(config.yaw_spread));
-        let temperature = t0 * (1e-3 as Real).powf(s);
+        let temperature = t0 * libm::pow(1e-3, s);
         let candidate = (
             current.0 + dp * rng.gen_range(-1.0..1.0),
             current.1 + dp * rng.gen_range(-1.0..1.0),
@@ -90,7 +90,7 @@ pub fn estimate_pose(
         );
         let e = error_of(&pose_of(candidate.0, candidate.1, candidate.2));
         let accept =
-            e < current_error || rng.gen::<Real>() < (-(e - current_error) / temperature).exp();
+            e < current_error || rng.gen::<Real>() < libm::exp(-(e - current_error) / temperature);
         if accept {
             current = candidate;
             current_error = e;

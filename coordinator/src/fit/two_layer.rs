@@ -753,13 +753,13 @@ mod tests {
     impl TrialRunner for LostTail {
         fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
             let f = trial.fabric;
-            let near = (f.stretch / 800.0).log10().powi(2) + (f.bend / 0.02).log10().powi(2);
+            let near = libm::log10(f.stretch / 800.0).powi(2) + libm::log10(f.bend / 0.02).powi(2);
             let frame_errors: Vec<f64> = (0..trial.frames)
                 .map(|frame| {
                     if frame < FOLLOWED {
                         0.001 + 0.01 * near
                     } else {
-                        0.1 + 0.05 * (5000.0 / f.stretch).log10()
+                        0.1 + 0.05 * libm::log10(5000.0 / f.stretch)
                     }
                 })
                 .collect();
