@@ -6,7 +6,9 @@
 //! along u and along v) is stored per particle, with zero blocks where a row ends, so that
 //! every loop is a plain elementwise operation the compiler vectorises. Where the machine has
 //! AVX2, a copy compiled for it runs. A particle's terms from its neighbours' elements are
-//! read from shifted arrays instead of added to memory and read back.
+//! read from shifted arrays instead of added to memory and read back: every family's terms
+//! go to their own array, and one pass over the output then takes them all, so that a product
+//! reads and writes its output once.
 //!
 //! The sum is the same to the bit on every machine: each entry takes its terms in one fixed
 //! order (family by family; within the springs along v and across cells, those of the row
@@ -64,10 +66,13 @@ pub(crate) struct StiffnessColumns {
 /// Work arrays of [`StiffnessColumns::apply`], by component.
 #[derive(Debug, Default)]
 pub(crate) struct StiffnessScratch {
-    /// Terms of one family, padded with zeros around (see `apply`).
-    a: [Vec<Real>; 3],
-    b: [Vec<Real>; 3],
-    c: [Vec<Real>; 3],
+    /// Each family's terms, padded with zeros around (see `apply_columns`).
+    along_u: [Vec<Real>; 3],
+    along_v: [Vec<Real>; 3],
+    diagonal: [Vec<Real>; 3],
+    anti_diagonal: [Vec<Real>; 3],
+    bend_u: [Vec<Real>; 3],
+    bend_v: [Vec<Real>; 3],
 }
 
 thread_local! {
@@ -144,31 +149,33 @@ impl StiffnessColumns {
         scratch: &mut StiffnessScratch,
     ) {
         let (n, nu) = (self.bend_u.len(), self.nu);
-        let StiffnessScratch { a, b, c } = scratch;
+        let StiffnessScratch {
+            along_u,
+            along_v,
+            diagonal,
+            anti_diagonal,
+            bend_u,
+            bend_v,
+        } = scratch;
         let x = p.map(|v| &v[..n]);
-        let mut oc = out.map(|v| &mut v[..n]);
         let at = |from: usize, to: usize| x.map(|v| &v[from..to]);
-        // Along u: `a[k + 1]` is spring k's term; particle k takes −a[k], then +a[k + 1].
+        // Each family's terms, one place on where a particle takes them shifted: `along_u[k + 1]`
+        // is spring k–k+1's, `diagonal[k + 1]` and `anti_diagonal[k + 1]` cell k's,
+        // `bend_u[k + 1]` and `bend_v[k + nu]` the stencils centred on k.
         products(
-            &mut *a,
+            along_u,
             1,
             self.along_u.all(),
             at(0, n - 1),
             at(1, n),
             n + 1,
         );
-        for (o, t) in oc.iter_mut().zip(a.iter()) {
-            take_springs(o, &t[..n], &t[1..=n]);
-        }
-        // Along v and across cells. Particle m of row j + 1 takes, as the second row of row
-        // j's cells, −v[m − nu], −(its left cell's diagonal), −(its own anti-diagonal); then,
-        // as the first row of its own cells, +v[m], +(its left cell's anti-diagonal),
-        // +(its own diagonal). `b` and `c` hold the diagonals' terms one place on.
+        let rows = n.saturating_sub(nu);
         if n > nu {
-            let (cells, rows) = (n - nu - 1, n - nu);
-            products(&mut *a, 0, self.along_v.all(), at(0, rows), at(nu, n), rows);
+            let cells = rows - 1;
+            products(along_v, 0, self.along_v.all(), at(0, rows), at(nu, n), rows);
             products(
-                &mut *b,
+                diagonal,
                 1,
                 self.diagonal.all(),
                 at(0, cells),
@@ -176,30 +183,105 @@ impl StiffnessColumns {
                 rows + 1,
             );
             products(
-                &mut *c,
+                anti_diagonal,
                 1,
                 self.anti_diagonal.all(),
                 at(1, rows),
                 at(nu, n - 1),
                 rows + 1,
             );
-            for (((o, v), d), e) in oc.iter_mut().zip(a.iter()).zip(b.iter()).zip(c.iter()) {
-                take_cells(&mut o[nu..], &v[..rows], &d[..rows], &e[1..=rows], false);
+        }
+        stencils(bend_u, 1, &self.bend_u, x, n);
+        stencils(bend_v, nu, &self.bend_v, x, n);
+        for (c, o) in out.into_iter().enumerate() {
+            let terms = Terms {
+                nu,
+                along_u: &along_u[c],
+                along_v: &along_v[c],
+                diagonal: &diagonal[c],
+                anti_diagonal: &anti_diagonal[c],
+                bend_u: &bend_u[c],
+                bend_v: &bend_v[c],
+            };
+            let o = &mut o[..n];
+            if n > nu {
+                // Row 0 has no row pair below it, the last row none above it.
+                let (first, rest) = o.split_at_mut(nu);
+                let (middle, last) = rest.split_at_mut(rows - nu);
+                take::<false, true>(first, &terms, 0);
+                take::<true, true>(middle, &terms, nu);
+                take::<true, false>(last, &terms, rows);
+            } else {
+                take::<false, false>(o, &terms, 0);
             }
-            for (((o, v), d), e) in oc.iter_mut().zip(a.iter()).zip(b.iter()).zip(c.iter()) {
-                take_cells(&mut o[..rows], &v[..rows], &e[..rows], &d[1..=rows], true);
-            }
         }
-        // Bending along u: `a[k + 1]` is the stencil centred on k; particle k takes a[k],
-        // −2 a[k + 1], a[k + 2]. Along v likewise, `nu` apart.
-        stencils(&mut *a, 1, &self.bend_u, x, n);
-        for (o, t) in oc.iter_mut().zip(a.iter()) {
-            take_stencils(o, &t[..n], &t[1..=n], &t[2..n + 2]);
+    }
+}
+
+/// One component of every family's terms, as `apply_columns` lays them out.
+struct Terms<'a> {
+    nu: usize,
+    along_u: &'a [Real],
+    along_v: &'a [Real],
+    diagonal: &'a [Real],
+    anti_diagonal: &'a [Real],
+    bend_u: &'a [Real],
+    bend_v: &'a [Real],
+}
+
+/// Adds every family's terms to the entries `from..from + o.len()`, each in the order of the
+/// module's note: the springs along u (−left, +right); as the second row of the row pair
+/// below it (`ABOVE`), −v, −(its left cell's diagonal), −(its own anti-diagonal); as the first
+/// row of the pair above it (`BELOW`), +v, +(its left cell's anti-diagonal), +(its own
+/// diagonal); the bending stencils along u, then along v (+before, −2·here, +after).
+#[inline(always)]
+fn take<const ABOVE: bool, const BELOW: bool>(o: &mut [Real], t: &Terms, from: usize) {
+    let (len, nu) = (o.len(), t.nu);
+    // Every slice cut to `len` up front, so that the loop needs no bounds checks.
+    fn cut(v: &[Real], start: usize, len: usize) -> &[Real] {
+        &v[start..start + len]
+    }
+    let window = |v, start| cut(v, start, len);
+    let (u0, u1) = (window(t.along_u, from), window(t.along_u, from + 1));
+    let (b0, b1, b2) = (
+        window(t.bend_u, from),
+        window(t.bend_u, from + 1),
+        window(t.bend_u, from + 2),
+    );
+    let (c0, c1, c2) = (
+        window(t.bend_v, from),
+        window(t.bend_v, from + nu),
+        window(t.bend_v, from + 2 * nu),
+    );
+    let below = from.saturating_sub(nu);
+    let (va, da, ea) = if ABOVE {
+        (
+            window(t.along_v, below),
+            window(t.diagonal, below),
+            window(t.anti_diagonal, below + 1),
+        )
+    } else {
+        (u0, u0, u0)
+    };
+    let (vb, eb, db) = if BELOW {
+        (
+            window(t.along_v, from),
+            window(t.anti_diagonal, from),
+            window(t.diagonal, from + 1),
+        )
+    } else {
+        (u0, u0, u0)
+    };
+    for k in 0..len {
+        let mut y = (o[k] - u0[k]) + u1[k];
+        if ABOVE {
+            y = ((y - va[k]) - da[k]) - ea[k];
         }
-        stencils(&mut *b, nu, &self.bend_v, x, n);
-        for (o, t) in oc.iter_mut().zip(b.iter()) {
-            take_stencils(o, &t[..n], &t[nu..n + nu], &t[2 * nu..n + 2 * nu]);
+        if BELOW {
+            y = ((y + vb[k]) + eb[k]) + db[k];
         }
+        y = ((y + b0[k]) - b1[k] * 2.0) + b2[k];
+        o[k] = ((y + c0[k]) - c1[k] * 2.0) + c2[k];
     }
 }
 
@@ -322,42 +404,11 @@ fn block_products_sliced(
     }
 }
 
-/// `o[i] = (o[i] − left[i]) + right[i]`.
-#[inline(always)]
-fn take_springs(o: &mut [Real], left: &[Real], right: &[Real]) {
-    for ((o, l), r) in o.iter_mut().zip(left).zip(right) {
-        *o = (*o - l) + r;
-    }
-}
-
-/// `o[i] = ((o[i] ± v[i]) ± left[i]) ± own[i]`, adding where `add`: the terms of the springs
-/// along v and across cells.
-#[inline(always)]
-fn take_cells(o: &mut [Real], v: &[Real], left: &[Real], own: &[Real], add: bool) {
-    if add {
-        for (((o, v), l), w) in o.iter_mut().zip(v).zip(left).zip(own) {
-            *o = ((*o + v) + l) + w;
-        }
-    } else {
-        for (((o, v), l), w) in o.iter_mut().zip(v).zip(left).zip(own) {
-            *o = ((*o - v) - l) - w;
-        }
-    }
-}
-
 /// `t[i] = (left[i] + right[i] − mid[i]·2) k[i]`.
 #[inline(always)]
 fn laplacians(t: &mut [Real], left: &[Real], mid: &[Real], right: &[Real], k: &[Real]) {
     for ((((t, l), m), r), k) in t.iter_mut().zip(left).zip(mid).zip(right).zip(k) {
         *t = (l + r - m * 2.0) * k;
-    }
-}
-
-/// `o[i] = ((o[i] + before[i]) − here[i]·2) + after[i]`.
-#[inline(always)]
-fn take_stencils(o: &mut [Real], before: &[Real], here: &[Real], after: &[Real]) {
-    for (((o, b), h), a) in o.iter_mut().zip(before).zip(here).zip(after) {
-        *o = ((*o + b) - h * 2.0) + a;
     }
 }
 
