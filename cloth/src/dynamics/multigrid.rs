@@ -39,6 +39,8 @@ struct Level {
     mass: Vec<Real>,
     /// Per node of the next finer level: its bilinear interpolation from this level.
     prolong: Vec<Stencil>,
+    /// `prolong` laid out row by row for the V-cycle.
+    interpolate: Prolongation,
     /// The transpose of `prolong`: per node of this level, the finer nodes it interpolates
     /// and their weights, in the finer nodes' order.
     restrict: Restriction,
@@ -121,6 +123,7 @@ impl Multigrid {
             let nearest = sample.iter().map(heaviest).collect();
             let lump = prolong.iter().map(heaviest).collect();
             let restrict = Restriction::new(&prolong, coarse.len());
+            let interpolate = Prolongation::new(&prolong, &finer, &coarse);
             let n = coarse.len();
             let zeros = || {
                 let mut v = Components::default();
@@ -135,6 +138,7 @@ impl Multigrid {
                     .map(|a| a * fabric.density)
                     .collect(),
                 prolong,
+                interpolate,
                 restrict,
                 sample,
                 nearest,
@@ -287,24 +291,99 @@ impl Restriction {
     }
 }
 
-/// `z += P c` on the free components (`masks`), each term summed from zero as a sum of
-/// `Vec3`s is.
-#[inline(always)]
-fn prolongate(prolong: &[Stencil], c: &Components, masks: &[Vec<u64>; 3], z: &mut Components) {
-    let [c0, c1, c2] = c.parts();
-    let [z0, z1, z2] = z.parts_mut();
-    let [m0, m1, m2] = masks.each_ref().map(|m| &m[..]);
-    for (i, p) in prolong.iter().enumerate() {
-        let mut sum = [0.0; 3];
-        for &(k, w) in p {
-            let k = k as usize;
-            sum[0] += c0[k] * w;
-            sum[1] += c1[k] * w;
-            sum[2] += c2[k] * w;
+/// The interpolation `P` from a level to the next finer one, row by row. A fine row blends
+/// two coarse rows, each first spread to the fine row's length (the values of each fine
+/// column's left and right coarse nodes), so that the blend is one elementwise loop instead of
+/// a gather per fine node. Each fine node takes the terms of its `Stencil` in their order and
+/// with their weights, so that `z` is the same to the bit as a loop over the stencils gives.
+#[derive(Clone, Debug, Default)]
+struct Prolongation {
+    fine_u: usize,
+    coarse_u: usize,
+    /// Per fine column, the coarse column of its left terms.
+    columns: Vec<u32>,
+    /// Per fine row, the coarse row of its lower terms.
+    rows: Vec<u32>,
+    /// The stencils' weights, slot by slot (lower left, lower right, upper left, upper
+    /// right), per fine node.
+    weights: [Vec<Real>; 4],
+    /// Work: per coarse row, its values at each fine column's left, then right, coarse node.
+    spread: Vec<Real>,
+}
+
+impl Prolongation {
+    /// `prolong` (from `grid_weights(coarse, fine)`) laid out by rows and columns.
+    fn new(prolong: &[Stencil], fine: &ClothGrid, coarse: &ClothGrid) -> Prolongation {
+        let cu = coarse.nu as u32;
+        let columns: Vec<u32> = (0..fine.nu).map(|i| prolong[i][0].0 % cu).collect();
+        let rows: Vec<u32> = (0..fine.nv)
+            .map(|j| prolong[j * fine.nu][0].0 / cu)
+            .collect();
+        for (k, s) in prolong.iter().enumerate() {
+            let base = rows[k / fine.nu] * cu + columns[k % fine.nu];
+            assert_eq!(
+                s.map(|(node, _)| node),
+                [base, base + 1, base + cu, base + cu + 1],
+                "bilinear stencils"
+            );
         }
-        z0[i] += masked(sum[0], m0[i]);
-        z1[i] += masked(sum[1], m1[i]);
-        z2[i] += masked(sum[2], m2[i]);
+        Prolongation {
+            fine_u: fine.nu,
+            coarse_u: coarse.nu,
+            columns,
+            rows,
+            weights: std::array::from_fn(|slot| prolong.iter().map(|s| s[slot].1).collect()),
+            spread: vec![0.0; 2 * coarse.len() / coarse.nu * fine.nu],
+        }
+    }
+
+    /// `z += P c` on the free components (`masks`).
+    #[inline(always)]
+    fn apply(&mut self, c: &Components, masks: &[Vec<u64>; 3], z: &mut Components) {
+        let (fu, cu) = (self.fine_u, self.coarse_u);
+        let [w0, w1, w2, w3] = self.weights.each_ref().map(|w| &w[..]);
+        for ((c, m), z) in c.parts().into_iter().zip(masks).zip(z.parts_mut()) {
+            for (row, spread) in c.chunks_exact(cu).zip(self.spread.chunks_exact_mut(2 * fu)) {
+                let (left, right) = spread.split_at_mut(fu);
+                for ((l, r), &col) in left.iter_mut().zip(right).zip(&self.columns) {
+                    (*l, *r) = (row[col as usize], row[col as usize + 1]);
+                }
+            }
+            for (j, &row) in self.rows.iter().enumerate() {
+                let spread = |r: usize| &self.spread[2 * r * fu..2 * (r + 1) * fu];
+                let (lower, upper) = (spread(row as usize), spread(row as usize + 1));
+                let fine = j * fu..(j + 1) * fu;
+                blend(
+                    &mut z[fine.clone()],
+                    &m[fine.clone()],
+                    [&lower[..fu], &lower[fu..], &upper[..fu], &upper[fu..]],
+                    [
+                        &w0[fine.clone()],
+                        &w1[fine.clone()],
+                        &w2[fine.clone()],
+                        &w3[fine],
+                    ],
+                );
+            }
+        }
+    }
+}
+
+/// `z[i] += masked(Σₛ c[s][i] w[s][i])`, the sum from zero in slot order, as a sum of `Vec3`s
+/// takes its terms.
+#[inline(always)]
+fn blend(z: &mut [Real], m: &[u64], c: [&[Real]; 4], w: [&[Real]; 4]) {
+    let len = z.len();
+    let m = &m[..len];
+    let [c0, c1, c2, c3] = c.map(|v| &v[..len]);
+    let [w0, w1, w2, w3] = w.map(|v| &v[..len]);
+    for i in 0..len {
+        let mut sum = 0.0;
+        sum += c0[i] * w0[i];
+        sum += c1[i] * w1[i];
+        sum += c2[i] * w2[i];
+        sum += c3[i] * w3[i];
+        z[i] += masked(sum, m[i]);
     }
 }
 
@@ -402,7 +481,7 @@ fn vcycle_with(
         Some((level, rest)) => {
             system.residual(r, z, t);
             let Level {
-                prolong,
+                interpolate,
                 restrict,
                 system: c_system,
                 r: cr,
@@ -413,7 +492,7 @@ fn vcycle_with(
             restrict.apply(t, cr);
             c_system.filter(cr);
             recurse(c_system, cr, cz, ct, rest);
-            prolongate(prolong, cz, system.masks(), z);
+            interpolate.apply(cz, system.masks(), z);
             system.residual(r, z, t);
             system.smooth(t, z);
         }
@@ -619,6 +698,66 @@ mod tests {
                 assert!((s - expected).abs() < 1e-12, "{from}->{to} at {t}: {s}");
                 assert!((w[0].1 + w[1].1 - 1.0).abs() < 1e-12);
             }
+        }
+    }
+
+    /// The row-by-row prolongation gives the bits of a loop over the fine nodes' stencils,
+    /// for the coarsenings a V-cycle makes of grids from 12 to 80 a side, square or not, with
+    /// constrained components and signed zeros.
+    #[test]
+    fn prolongation_by_rows_matches_the_stencil_loop_bit_for_bit() {
+        for (nu, nv) in [(20, 20), (12, 17), (40, 40), (80, 80), (9, 5), (5, 5)] {
+            let fine = ClothGrid::new(nu, nv, 1.0, 0.8);
+            let coarse = ClothGrid::new(nu.div_ceil(2), nv.div_ceil(2), 1.0, 0.8);
+            let prolong = grid_weights(&coarse, &fine);
+            let mut rows = Prolongation::new(&prolong, &fine, &coarse);
+            let mut c = Components::default();
+            c.zeros(coarse.len());
+            for (k, part) in c.parts_mut().into_iter().enumerate() {
+                for (i, v) in part.iter_mut().enumerate() {
+                    *v = if i % 6 == k {
+                        -0.0
+                    } else {
+                        libm::sin((3 * i + k) as Real)
+                    };
+                }
+            }
+            let masks: [Vec<u64>; 3] = std::array::from_fn(|k| {
+                (0..fine.len())
+                    .map(|i| if (i + k) % 7 == 0 { 0 } else { u64::MAX })
+                    .collect()
+            });
+            let mut expected = Components::default();
+            expected.zeros(fine.len());
+            for (k, part) in expected.parts_mut().into_iter().enumerate() {
+                for (i, v) in part.iter_mut().enumerate() {
+                    *v = if i % 5 == 0 {
+                        -0.0
+                    } else {
+                        libm::cos((i + k) as Real)
+                    };
+                }
+            }
+            let mut got = expected.clone();
+            let [c0, c1, c2] = c.parts();
+            let [z0, z1, z2] = expected.parts_mut();
+            for (i, p) in prolong.iter().enumerate() {
+                let mut sum = [0.0; 3];
+                for &(k, w) in p {
+                    let k = k as usize;
+                    sum[0] += c0[k] * w;
+                    sum[1] += c1[k] * w;
+                    sum[2] += c2[k] * w;
+                }
+                z0[i] += masked(sum[0], masks[0][i]);
+                z1[i] += masked(sum[1], masks[1][i]);
+                z2[i] += masked(sum[2], masks[2][i]);
+            }
+            rows.apply(&c, &masks, &mut got);
+            let bits = |v: &Components| -> Vec<u64> {
+                v.0.iter().flatten().map(|x| x.to_bits()).collect()
+            };
+            assert_eq!(bits(&got), bits(&expected), "{nu}x{nv}");
         }
     }
 }
