@@ -7,7 +7,7 @@ use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, FabricParam, Pose};
 use clothfit_cloth::pipeline::{
     simulate_frames, simulate_observed_frames, Attraction, FrameEvaluator, FrameScorer,
-    Observations,
+    Observations, TRACK_REACH,
 };
 use clothfit_cloth::scene::{SceneData, SilhouettePull, TrackingSettings};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
@@ -90,6 +90,7 @@ fn tracked(data: &SceneData) -> SceneData {
     data.scene.tracking = Some(TrackingSettings {
         tracks: "tracks/t.json".into(),
         attractor: AttractorSettings::linear(20.0),
+        score: 0.0,
     });
     data.tracks = Some(Tracks {
         method: "test".into(),
@@ -142,6 +143,66 @@ fn tracks_pull_the_cloth_and_only_a_scene_with_them_is_pulled() {
         .evaluate(1, &ClothState::at_rest(frames[0].clone()), &driven[1])
         .unwrap();
     assert_eq!(evaluator.state().positions, pulled[1]);
+}
+
+#[test]
+fn scoring_tracks_add_their_capped_distance_to_the_fit_error_and_pull_on_nothing() {
+    let (data, frames, driven, fabric) = small_scene();
+    let grid = &data.scene.grid;
+    let corner = grid.index(grid.nu - 1, grid.nv - 1);
+    let marker = |p: Vec3| Observation {
+        feature: None,
+        anchor: Anchor::Rest {
+            x: grid.width,
+            z: grid.height,
+        },
+        target: Target::Point {
+            position: [p.x, p.y, p.z],
+        },
+    };
+    // Frame 1's marker is 1 cm off the true corner; frame 2's is half a metre above it.
+    let tracks = Tracks {
+        method: "test".into(),
+        frames: vec![
+            vec![],
+            vec![marker(frames[1][corner] + Vec3::new(0.01, 0.0, 0.0))],
+            vec![marker(frames[2][corner] + Vec3::new(0.0, 0.5, 0.0))],
+        ],
+    };
+    let mut data = data.clone();
+    data.scene.tracking = Some(TrackingSettings {
+        tracks: "tracks/t.json".into(),
+        attractor: AttractorSettings::linear(0.0),
+        score: 2.0,
+    });
+    data.tracks = Some(tracks);
+    let mut evaluator = FrameEvaluator::new(
+        &data.scene,
+        &fabric,
+        &Pose::default(),
+        Arc::new(Observations::new(&data)),
+    );
+
+    let start = ClothState::at_rest(frames[0].clone());
+    let err = evaluator.evaluate(1, &start, &driven[1]).unwrap();
+    assert_eq!(
+        evaluator.state().positions,
+        frames[1],
+        "a zero stiffness pulls on nothing"
+    );
+    assert!((err - 2.0 * 0.01).abs() < 1e-9, "frame 1 error {err}");
+
+    let state = evaluator.state().clone();
+    let err = evaluator.evaluate(2, &state, &driven[2]).unwrap();
+    assert_eq!(evaluator.state().positions, frames[2]);
+    assert!(
+        (err - 2.0 * TRACK_REACH).abs() < 1e-9,
+        "a far marker costs its reach: frame 2 error {err}"
+    );
+
+    // Frame 3 has no observations: the silhouettes alone, which the truth matches.
+    let state = evaluator.state().clone();
+    assert_eq!(evaluator.evaluate(3, &state, &driven[3]).unwrap(), 0.0);
 }
 
 /// Mean distance, m, of `run`'s particles from `truth`'s over every frame.

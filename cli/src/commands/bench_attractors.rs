@@ -100,6 +100,7 @@ pub fn run(args: &BenchAttractorsArgs) -> Result<()> {
                         softening: Attractor::DEFAULT_SOFTENING,
                         max_force: args.max_force,
                     },
+                    score: 0.0,
                 });
                 data.tracks = Some(method_tracks.clone());
                 let point = fit_point(&data, &config, &truth, Some(*method), law, stiffness)?;

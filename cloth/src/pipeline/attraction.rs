@@ -1,4 +1,5 @@
 use crate::dynamics::{Attractor, Simulator};
+use crate::math::Real;
 use crate::model::Pose;
 use crate::scene::SceneData;
 use crate::tracks::{frame_attractors, AttractorSettings, Tracks};
@@ -9,15 +10,27 @@ use crate::tracks::{frame_attractors, AttractorSettings, Tracks};
 pub struct Attraction {
     pub tracks: Tracks,
     pub settings: AttractorSettings,
+    /// The weight of the tracks' distance in each frame's fit error, per metre (0: none).
+    pub score: Real,
 }
 
 impl Attraction {
     /// The attraction `data` asks for: `None` without a `[tracking]` table, so that untracked
     /// scenes take no attractor code path at all.
     pub fn of(data: &SceneData) -> Option<Attraction> {
-        let settings = data.scene.tracking.as_ref()?.attractor;
+        let tracking = data.scene.tracking.as_ref()?;
         let tracks = data.tracks.clone()?;
-        Some(Attraction { tracks, settings })
+        Some(Attraction {
+            tracks,
+            settings: tracking.attractor,
+            score: tracking.score,
+        })
+    }
+
+    /// Whether the tracks pull on the cloth: a zero stiffness pulls on nothing, and then no
+    /// attractor enters the simulation.
+    pub fn pulls(&self) -> bool {
+        self.settings.stiffness > 0.0
     }
 
     /// The attractors of `frame` for `sim`, which holds the state the frame starts from (so

@@ -26,7 +26,14 @@ pub struct ForwardRun {
     last_pull: Option<(u32, Vec<Vec3>, Vec<Attractor>)>,
     /// Renders the cloth as a frame starts, for the pull.
     renderer: SilhouetteRenderer,
+    /// The last frame's tracked attractors, when the tracks score (`Attraction::score`).
+    scored: Vec<Attractor>,
 }
+
+/// Farthest a tracked surface point counts as being from its target in the track error, m:
+/// a mismatched track (a look-alike dot of the print) then costs no more than a point lost by
+/// a few centimetres.
+pub const TRACK_REACH: Real = 0.05;
 
 impl ForwardRun {
     /// Starts `scene` with `fabric`, the cloth flat in `pose`.
@@ -43,6 +50,7 @@ impl ForwardRun {
             pull: None,
             last_pull: None,
             renderer: SilhouetteRenderer::new(),
+            scored: Vec::new(),
         }
     }
 
@@ -91,11 +99,19 @@ impl ForwardRun {
     pub fn advance(&mut self, targets: &[Vec3]) -> Result<(), SimError> {
         let frame = self.frame + 1;
         if self.attraction.is_some() || self.pull.is_some() {
-            let mut attractors = self
-                .attraction
-                .as_ref()
-                .map(|a| a.attractors(&self.sim, &self.pose, frame))
-                .unwrap_or_default();
+            let mut attractors = Vec::new();
+            if let Some(attraction) = &self.attraction {
+                let scores = attraction.score > 0.0;
+                if scores || attraction.pulls() {
+                    let tracked = attraction.attractors(&self.sim, &self.pose, frame);
+                    if scores {
+                        self.scored.clone_from(&tracked);
+                    }
+                    if attraction.pulls() {
+                        attractors = tracked;
+                    }
+                }
+            }
             if let Some(observations) = &self.pull {
                 let positions = &self.sim.state().positions;
                 let cached = self
@@ -122,6 +138,25 @@ impl ForwardRun {
         self.sim.advance_frame(self.frame_dt, targets)?;
         self.frame += 1;
         Ok(())
+    }
+
+    /// The track error of the frame the run last advanced to: the tracks' score weight times
+    /// the mean distance of that frame's tracked surface points from their targets (each at
+    /// most [`TRACK_REACH`]); 0 when the tracks do not score or the frame has none.
+    pub fn track_error(&self) -> Real {
+        let Some(attraction) = self.attraction.as_ref().filter(|a| a.score > 0.0) else {
+            return 0.0;
+        };
+        if self.scored.is_empty() {
+            return 0.0;
+        }
+        let x = &self.sim.state().positions;
+        let sum: Real = self
+            .scored
+            .iter()
+            .map(|t| t.distance(x).min(TRACK_REACH))
+            .sum();
+        attraction.score * sum / self.scored.len() as Real
     }
 }
 

@@ -54,8 +54,9 @@ impl FrameEvaluator {
     }
 
     /// Simulates from `start` (the state at frame `frame − 1`) to `frame` with the driven
-    /// points at `targets` (and frame `frame`'s tracks pulling), and returns the fit error there. The reached state is then
-    /// [`FrameEvaluator::state`].
+    /// points at `targets` (and frame `frame`'s tracks pulling), and returns the fit error
+    /// there: the fit cameras' silhouette error plus, when the tracks score, the track error
+    /// ([`ForwardRun::track_error`]). The reached state is then [`FrameEvaluator::state`].
     pub fn evaluate(
         &mut self,
         frame: u32,
@@ -64,7 +65,8 @@ impl FrameEvaluator {
     ) -> Result<Real, EvaluationError> {
         self.run.restore(frame.saturating_sub(1), start);
         self.run.advance(targets)?;
-        Ok(self.scorer.fit_error(frame, &self.run.state().positions)?)
+        let silhouettes = self.scorer.fit_error(frame, &self.run.state().positions)?;
+        Ok(silhouettes + self.run.track_error())
     }
 
     /// The fit error of the flat cloth in `pose` at frame 0.

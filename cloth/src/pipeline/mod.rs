@@ -7,6 +7,8 @@ mod scorer;
 mod silhouette_pull;
 
 pub use attraction::Attraction;
-pub use forward::{render_masks, simulate_frames, simulate_observed_frames, ForwardRun};
+pub use forward::{
+    render_masks, simulate_frames, simulate_observed_frames, ForwardRun, TRACK_REACH,
+};
 pub use frame_evaluator::{EvaluationError, FrameEvaluator};
 pub use scorer::{fit_error, CameraFrameScore, FrameScorer, Observations};

@@ -202,6 +202,9 @@ pub(crate) struct TrackingTable {
     /// N; absent means `AttractorSettings::DEFAULT_MAX_FORCE`, `inf` no cap.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_force: Option<Real>,
+    /// 1/m; absent means 0: the tracks pull but do not score.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score: Option<Real>,
 }
 
 /// `[silhouette_pull]`: cloth seen off the observed silhouettes is pulled back toward them.

@@ -789,6 +789,7 @@ fn tracking_defaults_to_a_linear_law_and_the_default_softening() {
         Some(TrackingSettings {
             tracks: "tracks/reference.json".into(),
             attractor: crate::tracks::AttractorSettings::linear(40.0),
+            score: 0.0,
         })
     );
     assert_round_trips(&s);
@@ -867,6 +868,28 @@ fn tracking_force_cap_defaults_is_read_and_must_be_positive() {
             &["tracking.max_force"],
         );
         assert_invalid_value(&err, "tracking.max_force");
+    }
+}
+
+#[test]
+fn tracking_score_defaults_to_zero_is_read_and_must_be_finite_and_non_negative() {
+    let default = parse(&with_tracking("tracks = \"t.json\"\nstiffness = 1.0")).expect("valid");
+    assert_eq!(default.tracking.as_ref().unwrap().score, 0.0);
+    assert_round_trips(&default);
+    let s = parse(&with_tracking(
+        "tracks = \"t.json\"\nstiffness = 0.0\nscore = 0.5",
+    ))
+    .expect("a score without a pull");
+    assert_eq!(s.tracking.as_ref().unwrap().score, 0.5);
+    assert_round_trips(&s);
+    for bad in ["-0.1", "nan", "inf"] {
+        let err = rejected(
+            &with_tracking(&format!(
+                "tracks = \"t.json\"\nstiffness = 1.0\nscore = {bad}"
+            )),
+            &["tracking.score"],
+        );
+        assert_invalid_value(&err, "tracking.score");
     }
 }
 

@@ -220,6 +220,10 @@ impl Validator<'_> {
         if max_force.is_nan() || max_force <= 0.0 {
             return Err(self.invalid("tracking.max_force", max_force, "must be > 0 (inf: no cap)"));
         }
+        let score = t.score.unwrap_or(0.0);
+        if !(score.is_finite() && score >= 0.0) {
+            return Err(self.invalid("tracking.score", score, "must be finite and >= 0"));
+        }
         Ok(TrackingSettings {
             tracks: t.tracks,
             attractor: AttractorSettings {
@@ -228,6 +232,7 @@ impl Validator<'_> {
                 softening,
                 max_force,
             },
+            score,
         })
     }
 
@@ -573,6 +578,7 @@ impl From<&Scene> for SceneFile {
                 stiffness: t.attractor.stiffness,
                 softening: Some(t.attractor.softening),
                 max_force: Some(t.attractor.max_force),
+                score: (t.score > 0.0).then_some(t.score),
             }),
             silhouette_pull: s.silhouette_pull.map(|p| SilhouettePullTable {
                 rate: p.rate,
