@@ -33,6 +33,11 @@ impl Attraction {
         self.settings.stiffness > 0.0
     }
 
+    /// Whether the tracks count in the fit error.
+    pub fn scores(&self) -> bool {
+        self.score > 0.0
+    }
+
     /// The attractors of `frame` for `sim`, which holds the state the frame starts from (so
     /// previous-ray anchors are cast against the cloth of frame − 1); the cloth lay flat in
     /// `pose` at frame 0.

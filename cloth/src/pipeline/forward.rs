@@ -101,10 +101,9 @@ impl ForwardRun {
         if self.attraction.is_some() || self.pull.is_some() {
             let mut attractors = Vec::new();
             if let Some(attraction) = &self.attraction {
-                let scores = attraction.score > 0.0;
-                if scores || attraction.pulls() {
+                if attraction.scores() || attraction.pulls() {
                     let tracked = attraction.attractors(&self.sim, &self.pose, frame);
-                    if scores {
+                    if attraction.scores() {
                         self.scored.clone_from(&tracked);
                     }
                     if attraction.pulls() {
@@ -144,7 +143,7 @@ impl ForwardRun {
     /// the mean distance of that frame's tracked surface points from their targets (each at
     /// most [`TRACK_REACH`]); 0 when the tracks do not score or the frame has none.
     pub fn track_error(&self) -> Real {
-        let Some(attraction) = self.attraction.as_ref().filter(|a| a.score > 0.0) else {
+        let Some(attraction) = self.attraction.as_ref().filter(|a| a.scores()) else {
             return 0.0;
         };
         if self.scored.is_empty() {

@@ -3,7 +3,8 @@ use std::path::PathBuf;
 use crate::math::Real;
 use crate::tracks::AttractorSettings;
 
-/// A scene's `[tracking]` table: which tracks file pulls on the cloth, and how hard.
+/// A scene's `[tracking]` table: which tracks file pulls on the cloth, how hard, and how much
+/// it counts in the fit error.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TrackingSettings {
     /// The tracks file, relative to the scene directory (only plain components, so that it
