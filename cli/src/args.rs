@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use clothfit_cloth::dynamics::SimParams;
+use clothfit_cloth::scene::PrintSettings;
 use clothfit_coordinator::cli::CoordinatorArgs;
 use clothfit_proto::health::HealthArgs;
 use clothfit_proto::security_args::ClientSecurityArgs;
@@ -56,7 +57,8 @@ pub enum Command {
     /// Track the cloth's printed pattern in the fit cameras' colour frames; writes the tracks
     /// (for a scene's `[tracking]` table) and plots of what each method tracked.
     Track(TrackArgs),
-    /// Extract silhouettes (masks/) from a scene's colour frames (images/) by colour key.
+    /// Extract silhouettes (masks/) from a scene's colour frames (images/) by colour key, and
+    /// with --prints the fit cameras' prints.
     Masks(MasksArgs),
 }
 
@@ -338,6 +340,10 @@ pub struct SynthArgs {
     /// `--no-images` the video is the scene's only footage.
     #[arg(long)]
     pub video: bool,
+    /// With colour frames, the fit cameras' prints go to prints/ and scene.toml gets a
+    /// `[print]` table of this weight, so that fits score the print; 0 writes neither.
+    #[arg(long, default_value_t = PrintSettings::SUGGESTED_WEIGHT)]
+    pub print_weight: f64,
 }
 
 #[derive(Debug, Args)]
@@ -441,6 +447,10 @@ pub struct JobOptionArgs {
     /// with it.
     #[arg(long)]
     pub untracked_search: bool,
+    /// Score the outer search's trials with the scene's `[print]` too, not only the fits over
+    /// every frame that give the result.
+    #[arg(long)]
+    pub print_search: bool,
     /// Weight of the driven points' squared acceleration (per m², in m per frame²) added to
     /// each frame's search, which keeps a point the silhouettes hardly see on a smooth path
     /// (default 0 in the search and 0,10 in the fits over every frame; given, it holds for
@@ -771,6 +781,14 @@ pub struct MasksArgs {
     /// A pixel whose hue is this far from the background's is cloth, however dark.
     #[arg(long, default_value_t = 6)]
     pub chroma_threshold: u8,
+    /// Also write each fit camera's print masks into this directory of the scene
+    /// (`<DIR>/<camera>/NNNNNN.png`, for a `[print]` table): the silhouette's pixels of
+    /// saturated colour.
+    #[arg(long, value_name = "DIR")]
+    pub prints: Option<PathBuf>,
+    /// A pixel is print where (max − min) / max of its channels exceeds this.
+    #[arg(long, default_value_t = PrintSettings::SATURATION)]
+    pub saturation: f64,
     /// Replace masks that are already there.
     #[arg(long)]
     pub force: bool,

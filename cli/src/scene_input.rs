@@ -24,8 +24,9 @@ pub fn bundle(dir: &Path) -> Result<(SceneData, SceneBundle)> {
     Ok(bundle_from_prepared(dir, scene_toml)?)
 }
 
-/// `dir`'s scene.toml with calibration files inline, after extracting any missing masks and
-/// tracking the footage when `[tracking]` names a missing `tracks/<method>.json`.
+/// `dir`'s scene.toml with calibration files inline, after extracting any missing masks,
+/// tracking the footage when `[tracking]` names a missing `tracks/<method>.json`, and
+/// extracting the prints when `[print]` names a missing directory.
 fn prepare(dir: &Path) -> Result<String> {
     crate::commands::masks::ensure_masks(dir)?;
     let path = dir.join(SCENE_FILE);
@@ -33,6 +34,12 @@ fn prepare(dir: &Path) -> Result<String> {
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let text = inline_calibrations(dir, &path, &text)?;
     ensure_tracks(dir, &path, &text)?;
+    if let Ok(Scene {
+        print: Some(print), ..
+    }) = Scene::from_toml_str(&text, &path)
+    {
+        crate::commands::masks::ensure_prints(dir, &print.masks)?;
+    }
     Ok(text)
 }
 

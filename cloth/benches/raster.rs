@@ -1,5 +1,6 @@
 //! Silhouette cost per camera view: project + rasterise, XOR/IoU against an observation, and both;
-//! and the cost of one textured, shaded colour view of the same cloth (`textured_per_view`).
+//! the cost of one textured, shaded colour view of the same cloth (`textured_per_view`); and of
+//! its print, rendered and scored against an observed print (`print_per_view`).
 //!
 //! A 20 × 20-particle, 1 m cloth, lifted and folded, seen by a distorted 640 × 480 camera from
 //! about 2.5 m, so the silhouette covers a realistic part of the image.
@@ -10,7 +11,10 @@ use std::hint::black_box;
 use clothfit_cloth::camera::Camera;
 use clothfit_cloth::math::{Mat3, Real, Vec3};
 use clothfit_cloth::model::{ClothGrid, Pose};
-use clothfit_cloth::raster::{ObservedMask, SilhouetteRenderer, TexturedParams, TexturedRenderer};
+use clothfit_cloth::raster::{
+    BitMask, ObservedMask, PrintMap, PrintRenderer, SilhouetteRenderer, TexturedParams,
+    TexturedRenderer, PRINT_MAP_SIZE,
+};
 use criterion::{criterion_group, criterion_main, Criterion};
 
 /// Cloth positions with a lifted corner and a fold; `phase` shifts the shape slightly.
@@ -149,5 +153,48 @@ fn bench_textured(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_raster, bench_textured);
+fn bench_print(c: &mut Criterion) {
+    let grid = ClothGrid::new(20, 20, 1.0, 1.0);
+    let triangles = grid.triangles();
+    let uvs: Vec<_> = (0..grid.len()).map(|i| grid.uv(i)).collect();
+    let cam = camera();
+    let n = PRINT_MAP_SIZE;
+    // Dots of about a fifth of the cloth, as the synthetic scenes' print has.
+    let map = PrintMap::new(BitMask::from_fn(n, n, |a, b| (a % 16 < 7) && (b % 16 < 7)));
+    let mut renderer = PrintRenderer::new();
+    let observed = ObservedMask::new(
+        renderer
+            .render(&cam, &folded_cloth(&grid, 0.0), &uvs, &triangles, &map)
+            .0
+            .clone(),
+    );
+    let simulated = folded_cloth(&grid, 0.05);
+    let (mask, bbox) = renderer.render(&cam, &simulated, &uvs, &triangles, &map);
+    let expected = observed.score(mask, &bbox).expect("same size");
+    println!(
+        "print view: {} print px observed, XOR {} against the shifted fold",
+        observed.area(),
+        expected.xor
+    );
+    assert!(observed.area() > 5_000, "print unexpectedly small");
+
+    let mut group = c.benchmark_group("print_per_view");
+    group.bench_function("render_and_score_640x480_20x20", |b| {
+        b.iter(|| {
+            let (mask, bbox) = renderer.render(
+                &cam,
+                black_box(&simulated),
+                black_box(&uvs),
+                black_box(&triangles),
+                black_box(&map),
+            );
+            let s = observed.score(mask, &bbox).expect("same size");
+            assert_eq!(s, expected);
+            black_box(s.normalised_xor(observed.area()))
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_raster, bench_textured, bench_print);
 criterion_main!(benches);

@@ -9,7 +9,10 @@ use clothfit_cloth::pipeline::{
     simulate_frames, simulate_observed_frames, Attraction, FrameEvaluator, FrameScorer,
     Observations, TRACK_REACH,
 };
-use clothfit_cloth::scene::{SceneData, SilhouettePull, TrackingSettings};
+use clothfit_cloth::raster::{BitMask, PrintMap, PrintRenderer, PRINT_MAP_SIZE};
+use clothfit_cloth::scene::{
+    CameraUse, PrintSettings, SceneData, SilhouettePull, TrackingSettings,
+};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
 use clothfit_cloth::tracks::{Anchor, AttractorSettings, Observation, Target, Tracks};
 
@@ -252,5 +255,77 @@ fn silhouettes_pull_a_mismatched_cloth_toward_the_observed_one() {
         "{:.1} mm off the truth pulled, {:.1} mm not",
         1e3 * pulled_off,
         1e3 * off
+    );
+}
+
+/// The small scene with a `[print]` of `weight`: bands printed on the cloth, and the fit
+/// cameras' prints of the true frames.
+fn printed(data: &SceneData, frames: &[Vec<Vec3>], weight: f64) -> SceneData {
+    let n = PRINT_MAP_SIZE;
+    let map = PrintMap::new(BitMask::from_fn(n, n, |a, b| (a / 16 + b / 24) % 3 == 0));
+    let grid = &data.scene.grid;
+    let uvs: Vec<_> = (0..grid.len()).map(|i| grid.uv(i)).collect();
+    let triangles = grid.triangles();
+    let mut renderer = PrintRenderer::new();
+    let prints = data
+        .scene
+        .cameras
+        .iter()
+        .map(|c| match c.usage {
+            CameraUse::Fit => frames
+                .iter()
+                .map(|x| {
+                    renderer
+                        .render(&c.camera, x, &uvs, &triangles, &map)
+                        .0
+                        .clone()
+                })
+                .collect(),
+            CameraUse::Validate => Vec::new(),
+        })
+        .collect();
+    let mut data = data.clone();
+    data.scene.print = Some(PrintSettings {
+        masks: "prints".into(),
+        weight,
+    });
+    data.prints = Some(prints);
+    data
+}
+
+#[test]
+fn the_print_tells_a_half_turned_cloth_from_the_true_one_where_silhouettes_cannot() {
+    let (data, frames, driven, fabric) = small_scene();
+    let pose = Pose::default();
+    // The flat cloth turned half a turn about its centre: every particle where its opposite
+    // lay, the same outline; its driven corner held where it now lies.
+    let rest = ClothState::at_rest(frames[0].clone());
+    let turned = ClothState::at_rest(frames[0].iter().rev().copied().collect());
+    let turned_corner = [turned.positions[data.scene.driven[0].index]];
+    let errors = |data: &SceneData| {
+        let observations = Arc::new(Observations::new(data));
+        let mut evaluator = FrameEvaluator::new(&data.scene, &fabric, &pose, observations);
+        let truth = evaluator.evaluate(1, &rest, &driven[1]).unwrap();
+        (
+            truth,
+            evaluator.evaluate(1, &turned, &turned_corner).unwrap(),
+        )
+    };
+    let (truth, half_turn) = errors(&data);
+    assert!(
+        truth < 1e-3 && half_turn < 1e-3,
+        "{truth}, {half_turn}: the silhouettes agree"
+    );
+    assert!(Observations::new(&data)
+        .print_map(&data.scene.grid, &pose)
+        .is_none());
+
+    let (truth, half_turn) = errors(&printed(&data, &frames, 1.0));
+    // Frame 0's print, read back off the cameras, differs from the printed bands only at
+    // their edges.
+    assert!(truth < 0.3, "the true cloth's print error is {truth}");
+    assert!(
+        half_turn > truth + 1.0,
+        "the half-turned cloth scores {half_turn} against the true one's {truth}"
     );
 }

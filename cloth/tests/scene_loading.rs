@@ -5,8 +5,9 @@ mod util;
 use std::path::Path;
 
 use clothfit_cloth::io::{
-    load_scene, mask_path, read_mask_png, read_obj, read_truth_driven, read_truth_fabric,
-    write_mask_png, write_obj, write_scene, write_truth_driven, write_truth_fabric,
+    load_scene, mask_path, masks_file, read_mask_png, read_obj, read_truth_driven,
+    read_truth_fabric, write_mask_png, write_obj, write_scene, write_truth_driven,
+    write_truth_fabric,
 };
 use clothfit_cloth::math::{Real, Vec3};
 use clothfit_cloth::model::{ClothGrid, Fabric, Pose};
@@ -454,4 +455,51 @@ fn a_bad_value_in_the_tracks_file_names_the_observation() {
         ],
     );
     assert!(matches!(err, SceneError::Tracks(_)), "{err:?}");
+}
+
+/// A scene with `[print]` whose fit camera `top` has print masks for `frames` (the first plain).
+fn printed_scene(frames: std::ops::Range<u32>) -> util::SceneDir {
+    let dir = SceneDirBuilder::new().build();
+    let toml = std::fs::read_to_string(dir.join("scene.toml")).unwrap();
+    std::fs::write(
+        dir.join("scene.toml"),
+        format!("{toml}\n[print]\nmasks = \"prints\"\nweight = 0.01\n"),
+    )
+    .unwrap();
+    for frame in frames {
+        let print = BitMask::from_fn(SIZE.0, SIZE.1, |x, y| frame > 0 && x == y);
+        let path = dir
+            .path()
+            .join(masks_file(Path::new("prints"), "top", frame));
+        write_mask_png(&path, &print).unwrap();
+    }
+    dir
+}
+
+#[test]
+fn a_scene_with_a_print_loads_its_fit_cameras_prints() {
+    let dir = printed_scene(0..FRAMES);
+    let data = load_scene(dir.path()).expect("valid scene");
+    let prints = data.prints.expect("the scene has prints");
+    assert_eq!(prints[0].len(), FRAMES as usize, "the fit camera's");
+    assert_eq!(prints[0][0].count_ones(), 0, "a plain print is allowed");
+    assert_eq!(prints[0][2].count_ones(), u64::from(SIZE.1), "the diagonal");
+    assert!(prints[1].is_empty(), "none for the validation camera");
+    assert_eq!(
+        load_scene(SceneDirBuilder::new().build().path())
+            .unwrap()
+            .prints,
+        None
+    );
+}
+
+#[test]
+fn a_missing_print_names_its_file() {
+    let dir = printed_scene(0..2);
+    let path = dir.path().join(masks_file(Path::new("prints"), "top", 2));
+    let err = rejected(dir.path(), &[&display(&path), "\"top\"", "frame 2"]);
+    assert!(
+        matches!(err, SceneError::MissingMask { frame: 2, .. }),
+        "{err:?}"
+    );
 }

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use std::path::{Component, Path, PathBuf};
 
 use clothfit_cloth::io::{
-    load_scene_from, mask_file, mask_path, InMemoryScene, PreparedSceneDir, SCENE_FILE,
+    load_scene_from, mask_file, mask_path, masks_file, InMemoryScene, PreparedSceneDir, SCENE_FILE,
 };
 use clothfit_cloth::scene::{SceneData, SceneError};
 
@@ -51,13 +51,23 @@ pub fn bundle_from_prepared(
     }
     // Tracks travel as the file's own bytes, so a worker parses and checks exactly what the
     // coordinator did, and the scene's content hash covers them.
-    let tracks = data.scene.tracking.as_ref().map(|t| &t.tracks);
+    let tracks = data.scene.tracking.as_ref().map(|t| t.tracks.clone());
+    // Print masks travel as files: only scenes with a `[print]` have them.
+    let prints = data.scene.print.iter().flat_map(|print| {
+        let frames = data.scene.frames;
+        data.scene
+            .cameras
+            .iter()
+            .filter(|c| c.usage.is_fit())
+            .flat_map(move |c| (0..frames).map(move |f| masks_file(&print.masks, &c.name, f)))
+    });
     let files = data
         .scene
         .driven
         .iter()
-        .filter_map(|d| d.trajectory.as_ref())
+        .filter_map(|d| d.trajectory.clone())
         .chain(tracks)
+        .chain(prints)
         .map(|rel| {
             Ok(pb::SceneFile {
                 path: rel.to_string_lossy().replace('\\', "/"),

@@ -111,6 +111,7 @@ fn evaluation(scene_id: &str) -> pb::EvaluateRequest {
             smoothness: None,
             chains: None,
             untracked: false,
+            unprinted: false,
         }],
     }
 }

@@ -45,6 +45,7 @@ fn options() -> pb::JobOptions {
         cache: None,
         rescue: None,
         untracked_search: None,
+        print_search: None,
         smoothness: None,
         search_smoothness: None,
         result_smoothness: Vec::new(),

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use clothfit_cloth::io::{image_path, mask_path, read_mask_png};
+use clothfit_cloth::io::{image_path, mask_path, masks_file, read_mask_png};
 use clothfit_tests::{clothfit, small_scene, synth_masks_only};
 
 const CAMERAS: [&str; 3] = ["cam0", "cam1", "cam2"];
@@ -82,4 +82,68 @@ fn substeps_set_the_truth_and_the_written_scene_alike() {
         }
     }
     clothfit(&["synth", "--out", p, "--substeps", "0"]).failure_mentioning("substeps");
+}
+
+#[test]
+fn synth_writes_the_fit_cameras_prints_and_a_print_table_and_masks_rewrites_them() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = small_scene(tmp.path(), 3);
+    let dir = Path::new(&scene);
+    let toml = std::fs::read_to_string(dir.join("scene.toml")).unwrap();
+    assert!(
+        toml.contains("[print]\nmasks = \"prints\"\nweight = 0.2"),
+        "{toml}"
+    );
+    let print_path = |camera: &str, frame| dir.join(masks_file(Path::new("prints"), camera, frame));
+    for camera in ["cam0", "cam1"] {
+        let print = read_mask_png(&print_path(camera, 2)).unwrap();
+        let mask = read_mask_png(&mask_path(dir, camera, 2)).unwrap();
+        let (mut on_cloth, mut printed) = (0u64, 0u64);
+        for y in 0..print.height() {
+            for x in 0..print.width() {
+                printed += u64::from(print.get(x, y));
+                on_cloth += u64::from(print.get(x, y) && mask.get(x, y));
+            }
+        }
+        assert_eq!(on_cloth, printed, "{camera}: print off the cloth");
+        let share = printed as f64 / mask.count_ones() as f64;
+        assert!(
+            (0.05..0.5).contains(&share),
+            "{camera}: {share} of the cloth is print"
+        );
+    }
+    assert!(
+        !dir.join("prints/cam2").exists(),
+        "the validation camera has none"
+    );
+
+    // `clothfit masks --prints` extracts the same from the colour frames, and a command that
+    // loads the scene does when they are missing.
+    let written = read_mask_png(&print_path("cam1", 2)).unwrap();
+    std::fs::remove_dir_all(dir.join("prints")).unwrap();
+    clothfit(&["masks", &scene, "--prints", "prints"]).success();
+    assert_eq!(read_mask_png(&print_path("cam1", 2)).unwrap(), written);
+    std::fs::remove_dir_all(dir.join("prints")).unwrap();
+    let out = tmp.path().join("sim");
+    clothfit_tests::simulate_truth(&scene, &out).success();
+    assert_eq!(read_mask_png(&print_path("cam1", 2)).unwrap(), written);
+
+    let plain = tmp.path().join("plain");
+    clothfit(&[
+        "synth",
+        "--out",
+        plain.to_str().unwrap(),
+        "--resolution",
+        "10",
+        "--frames",
+        "2",
+        "--size",
+        "320,240",
+        "--print-weight",
+        "0",
+    ])
+    .success();
+    assert!(!plain.join("prints").exists());
+    let toml = std::fs::read_to_string(plain.join("scene.toml")).unwrap();
+    assert!(!toml.contains("[print]"), "{toml}");
 }

@@ -20,7 +20,7 @@ mod image_io;
 mod silhouette;
 
 pub use image_io::{mask_to_mat, mat_to_mask, read_colour, read_grey};
-pub use silhouette::{extract_silhouette, ColourKey};
+pub use silhouette::{extract_print, extract_silhouette, ColourKey};
 mod features;
 mod footage;
 mod track;

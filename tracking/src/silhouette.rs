@@ -154,3 +154,38 @@ fn border_median(frame: &Mat) -> Result<[u8; 3], TrackingError> {
         s[s.len() / 2]
     }))
 }
+
+/// Where a BGR frame (8-bit, continuous) shows the cloth's print: pixels of `silhouette` whose
+/// colour is saturated, `(max − min) / max > saturation` over the channels. Saturation ignores
+/// shading, which scales the channels alike, so a dot in a fold's shadow still counts, and a
+/// plain base (off-white, say) does not.
+pub fn extract_print(
+    frame: &Mat,
+    silhouette: &BitMask,
+    saturation: f64,
+) -> Result<BitMask, TrackingError> {
+    let ctx = || "extracting a print".to_string();
+    let (cols, rows) = (frame.cols().max(0) as u32, frame.rows().max(0) as u32);
+    if frame.typ() != core::CV_8UC3
+        || !frame.is_continuous()
+        || (cols, rows) != (silhouette.width(), silhouette.height())
+    {
+        return Err(TrackingError::OpenCv {
+            context: ctx(),
+            source: opencv::Error::new(
+                core::StsUnsupportedFormat,
+                "expected a continuous 8-bit BGR frame of the silhouette's size",
+            ),
+        });
+    }
+    let bgr = frame.data_bytes().context(ctx)?;
+    Ok(BitMask::from_fn(cols, rows, |x, y| {
+        let k = 3 * (y as usize * cols as usize + x as usize);
+        let px = &bgr[k..k + 3];
+        let (high, low) = (
+            f64::from(px[0].max(px[1]).max(px[2])),
+            f64::from(px[0].min(px[1]).min(px[2])),
+        );
+        silhouette.get(x, y) && high > 0.0 && high - low > saturation * high
+    }))
+}

@@ -86,6 +86,7 @@ impl StepCache {
         let trial = Trial {
             coarse: step.coarse,
             untracked: step.untracked,
+            unprinted: step.unprinted,
             ..Trial::new(step.fabric, step.pose, 0)
         };
         // Every bit of what the evaluator is built from: a step restores the whole cloth

@@ -3,9 +3,9 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use clothfit_cloth::io::{mask_path, write_mask_png, SCENE_FILE};
-use clothfit_cloth::scene::Scene;
-use clothfit_tracking::{extract_silhouette, ColourKey, Recording};
+use clothfit_cloth::io::{mask_path, masks_file, read_mask_png, write_mask_png, SCENE_FILE};
+use clothfit_cloth::scene::{PrintSettings, Scene};
+use clothfit_tracking::{extract_print, extract_silhouette, ColourKey, Recording};
 use tracing::info;
 
 use crate::args::MasksArgs;
@@ -22,6 +22,13 @@ pub fn run(args: &MasksArgs) -> Result<()> {
         "wrote {written} masks under {}",
         args.scene.join("masks").display()
     );
+    if let Some(prints) = &args.prints {
+        let written = extract_prints(&args.scene, prints, args.saturation, args.force)?;
+        println!(
+            "wrote {written} print masks under {}",
+            args.scene.join(prints).display()
+        );
+    }
     Ok(())
 }
 
@@ -31,6 +38,16 @@ pub fn ensure_masks(dir: &Path) -> Result<()> {
     if !dir.join("masks").exists() && has_footage(dir) {
         info!(scene = %dir.display(), "no masks/: extracting silhouettes from the colour frames");
         extract(dir, &ColourKey::default(), false)?;
+    }
+    Ok(())
+}
+
+/// Extracts the fit cameras' prints into `prints` (relative to `dir`) with the default
+/// saturation when that directory is missing and the scene has colour frames.
+pub fn ensure_prints(dir: &Path, prints: &Path) -> Result<()> {
+    if !dir.join(prints).exists() && has_footage(dir) {
+        info!(prints = %dir.join(prints).display(), "no print masks: extracting them from the colour frames");
+        extract_prints(dir, prints, PrintSettings::SATURATION, false)?;
     }
     Ok(())
 }
@@ -48,13 +65,45 @@ fn has_footage(dir: &Path) -> bool {
         })
 }
 
-/// Writes `masks/<camera>/<frame>.png` for every camera and frame; returns how many.
-fn extract(dir: &Path, key: &ColourKey, force: bool) -> Result<usize> {
+/// The scene of `dir`, its calibration files put inline.
+fn read_scene(dir: &Path) -> Result<Scene> {
     let scene_file = dir.join(SCENE_FILE);
     let text = std::fs::read_to_string(&scene_file)
         .with_context(|| format!("reading {}", scene_file.display()))?;
     let text = clothfit_tracking::inline_calibrations(dir, &scene_file, &text)?;
-    let scene = Scene::from_toml_str(&text, &scene_file)?;
+    Ok(Scene::from_toml_str(&text, &scene_file)?)
+}
+
+/// Writes `<prints>/<camera>/<frame>.png` for every fit camera and frame, within the
+/// silhouettes of `masks/`; returns how many.
+fn extract_prints(dir: &Path, prints: &Path, saturation: f64, force: bool) -> Result<usize> {
+    anyhow::ensure!(
+        saturation.is_finite() && (0.0..1.0).contains(&saturation),
+        "--saturation {saturation}: must be in [0, 1)"
+    );
+    let scene = read_scene(dir)?;
+    let mut written = 0;
+    for camera in scene.cameras.iter().filter(|c| c.usage.is_fit()) {
+        let mut recording = Recording::open(dir, &camera.name, scene.frames)?;
+        for frame in 0..scene.frames {
+            let out = dir.join(masks_file(prints, &camera.name, frame));
+            if out.exists() && !force {
+                continue;
+            }
+            let source = format!("camera {} frame {frame}", camera.name);
+            let silhouette = read_mask_png(&mask_path(dir, &camera.name, frame))?;
+            let image = recording.colour(frame)?;
+            let print = extract_print(&image, &silhouette, saturation).with_context(|| source)?;
+            write_mask_png(&out, &print)?;
+            written += 1;
+        }
+    }
+    Ok(written)
+}
+
+/// Writes `masks/<camera>/<frame>.png` for every camera and frame; returns how many.
+fn extract(dir: &Path, key: &ColourKey, force: bool) -> Result<usize> {
+    let scene = read_scene(dir)?;
     let mut written = 0;
     for camera in &scene.cameras {
         let (w, h) = (camera.camera.width(), camera.camera.height());

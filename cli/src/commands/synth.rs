@@ -1,19 +1,19 @@
 //! `clothfit synth`: writes a synthetic scene with its ground truth.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use clothfit_cloth::dynamics::Substeps;
 use clothfit_cloth::io::{
-    image_path, load_scene, mask_path, write_colour_png, write_mask_png, write_obj, write_scene,
-    write_truth_driven, write_truth_fabric, SCENE_FILE,
+    image_path, load_scene, mask_path, masks_file, write_colour_png, write_mask_png, write_obj,
+    write_scene, write_truth_driven, write_truth_fabric, SCENE_FILE,
 };
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::pipeline::{render_masks, simulate_frames};
-use clothfit_cloth::raster::{DotTextureParams, TexturedParams, TexturedRenderer};
-use clothfit_cloth::scene::{InitialPose, Scene, SilhouettePull};
+use clothfit_cloth::raster::{BitMask, DotTextureParams, TexturedParams, TexturedRenderer};
+use clothfit_cloth::scene::{InitialPose, PrintSettings, Scene, SilhouettePull};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams};
-use clothfit_tracking::{bgr_from_rgb, write_video};
+use clothfit_tracking::{bgr_from_rgb, extract_print, write_video};
 use tracing::info;
 
 use crate::args::{Preset, SynthArgs};
@@ -38,6 +38,16 @@ pub fn run(args: &SynthArgs) -> Result<()> {
         rate,
         reach: SilhouettePull::DEFAULT_REACH,
     });
+    let footage = !args.no_images || args.video;
+    anyhow::ensure!(
+        args.print_weight.is_finite() && args.print_weight >= 0.0,
+        "--print-weight {}: must be finite and >= 0",
+        args.print_weight
+    );
+    synth.scene.print = (footage && args.print_weight > 0.0).then(|| PrintSettings {
+        masks: PathBuf::from("prints"),
+        weight: args.print_weight,
+    });
     let dir = &args.out;
     write_scene(dir, &synth.scene)?;
     // Simulate the scene as read back from disk, so that `simulate` on it repeats this run
@@ -54,8 +64,13 @@ pub fn run(args: &SynthArgs) -> Result<()> {
             write_mask_png(&mask_path(dir, &camera.name, frame as u32), mask)?;
         }
     }
-    if !args.no_images || args.video {
-        write_footage(dir, &scene, &frames, args.seed, !args.no_images, args.video)?;
+    if footage {
+        let footage = Footage {
+            images: !args.no_images,
+            video: args.video,
+            prints: scene.print.as_ref().map(|p| p.masks.as_path()),
+        };
+        write_footage(dir, &scene, &frames, &masks, args.seed, &footage)?;
     }
     let truth = dir.join("truth");
     write_truth_fabric(&truth.join("fabric.toml"), &synth.fabric)?;
@@ -82,16 +97,25 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     Ok(())
 }
 
+/// What footage to write.
+struct Footage<'a> {
+    images: bool,
+    video: bool,
+    /// The fit cameras' prints' directory, when they are written.
+    prints: Option<&'a Path>,
+}
+
 /// Writes every camera's colour frames (as images, a video, or both): the cloth printed with a
-/// pattern seeded by `seed`. Image frames are written one at a time, so memory does not grow
-/// with the clip unless a video collects them.
+/// pattern seeded by `seed`; and the fit cameras' prints within `masks`, when asked. Image
+/// frames are written one at a time, so memory does not grow with the clip unless a video
+/// collects them.
 fn write_footage(
     dir: &Path,
     scene: &Scene,
     frames: &[Vec<Vec3>],
+    masks: &[Vec<BitMask>],
     seed: u64,
-    images: bool,
-    video: bool,
+    footage: &Footage,
 ) -> Result<()> {
     let triangles = scene.grid.triangles();
     let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
@@ -102,18 +126,27 @@ fn write_footage(
         },
         ..TexturedParams::default()
     });
-    for camera in &scene.cameras {
+    for (camera, masks) in scene.cameras.iter().zip(masks) {
         let mut clip = Vec::new();
+        let prints = footage.prints.filter(|_| camera.usage.is_fit());
         for (frame, positions) in frames.iter().enumerate() {
             let image = renderer.render(&camera.camera, positions, &uvs, &triangles);
-            if images {
+            if footage.images {
                 write_colour_png(&image_path(dir, &camera.name, frame as u32), image)?;
             }
-            if video {
-                clip.push(bgr_from_rgb(image.width(), image.height(), image.as_raw())?);
+            if footage.video || prints.is_some() {
+                let bgr = bgr_from_rgb(image.width(), image.height(), image.as_raw())?;
+                if let Some(prints) = prints {
+                    let print = extract_print(&bgr, &masks[frame], PrintSettings::SATURATION)?;
+                    let rel = masks_file(prints, &camera.name, frame as u32);
+                    write_mask_png(&dir.join(rel), &print)?;
+                }
+                if footage.video {
+                    clip.push(bgr);
+                }
             }
         }
-        if video {
+        if footage.video {
             write_video(&dir.join(format!("{}.avi", camera.name)), &clip, scene.fps)?;
         }
     }
@@ -134,6 +167,7 @@ pub fn write_fit_scene(dir: &Path, resolution: usize, frames: u32) -> Result<()>
         size: (640, 480),
         no_images: true,
         video: false,
+        print_weight: 0.0,
     })
 }
 

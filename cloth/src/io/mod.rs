@@ -14,8 +14,8 @@ pub use colour_png::write_colour_png;
 pub use mask_png::{read_mask_png, write_mask_png};
 pub use obj::{read_obj, write_obj};
 pub use scene_dir::{
-    image_file, image_path, load_scene, load_scene_from, mask_file, mask_path, write_scene,
-    InMemoryScene, PreparedSceneDir, SceneDir, SceneFiles, SCENE_FILE,
+    image_file, image_path, load_scene, load_scene_from, mask_file, mask_path, masks_file,
+    write_scene, InMemoryScene, PreparedSceneDir, SceneDir, SceneFiles, SCENE_FILE,
 };
 pub use truth::{read_truth_driven, read_truth_fabric, write_truth_driven, write_truth_fabric};
 

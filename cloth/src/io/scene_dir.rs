@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use crate::math::Vec3;
 use crate::raster::BitMask;
-use crate::scene::{Scene, SceneCamera, SceneData, SceneError};
+use crate::scene::{CameraUse, Scene, SceneCamera, SceneData, SceneError};
 use crate::tracks::{parse_tracks, Tracks};
 
 use super::csv::rows;
@@ -23,9 +23,13 @@ pub fn mask_path(dir: &Path, camera: &str, frame: u32) -> PathBuf {
 
 /// The silhouette's path relative to the scene directory.
 pub fn mask_file(camera: &str, frame: u32) -> PathBuf {
-    Path::new("masks")
-        .join(camera)
-        .join(format!("{frame:06}.png"))
+    masks_file(Path::new("masks"), camera, frame)
+}
+
+/// The path of camera `camera`'s mask of frame `frame` in the mask directory `dir` (relative
+/// to the scene directory): silhouettes under `masks`, prints under `[print] masks`.
+pub fn masks_file(dir: &Path, camera: &str, frame: u32) -> PathBuf {
+    dir.join(camera).join(format!("{frame:06}.png"))
 }
 
 /// Where a scene directory keeps camera `camera`'s colour frame `frame` (optional: the fit reads
@@ -117,8 +121,23 @@ pub fn load_scene_from(files: &impl SceneFiles) -> Result<SceneData, SceneError>
     let masks = scene
         .cameras
         .iter()
-        .map(|camera| load_masks(files, camera, scene.frames))
+        .map(|camera| load_masks(files, Path::new("masks"), camera, scene.frames))
         .collect::<Result<_, _>>()?;
+    // Validation cameras' prints are never scored, so none are read.
+    let prints = scene
+        .print
+        .as_ref()
+        .map(|print| {
+            scene
+                .cameras
+                .iter()
+                .map(|camera| match camera.usage {
+                    CameraUse::Fit => load_masks(files, &print.masks, camera, scene.frames),
+                    CameraUse::Validate => Ok(Vec::new()),
+                })
+                .collect::<Result<_, _>>()
+        })
+        .transpose()?;
     let trajectories = scene
         .driven
         .iter()
@@ -137,6 +156,7 @@ pub fn load_scene_from(files: &impl SceneFiles) -> Result<SceneData, SceneError>
     Ok(SceneData {
         scene,
         masks,
+        prints,
         trajectories,
         tracks,
     })
@@ -174,8 +194,10 @@ fn read_text(files: &impl SceneFiles, rel: &Path) -> Result<String, SceneError> 
     })
 }
 
+/// Camera `camera`'s masks of frames 0..frames-1 from the mask directory `dir`.
 fn load_masks(
     files: &impl SceneFiles,
+    dir: &Path,
     camera: &SceneCamera,
     frames: u32,
 ) -> Result<Vec<BitMask>, SceneError> {
@@ -183,7 +205,7 @@ fn load_masks(
     let expected = (camera.camera.width(), camera.camera.height());
     (0..frames)
         .map(|frame| {
-            let rel = mask_file(name, frame);
+            let rel = masks_file(dir, name, frame);
             let path = files.path(&rel);
             let bytes = files.read(&rel).map_err(MaskReadError::Io);
             let mask = bytes
@@ -217,7 +239,8 @@ fn load_masks(
                     found,
                 });
             }
-            if frame == 0 && mask.count_ones() == 0 {
+            // A silhouette anchors the fit; a print may be plain.
+            if frame == 0 && dir == Path::new("masks") && mask.count_ones() == 0 {
                 return Err(SceneError::EmptyFirstMask {
                     camera: name.clone(),
                     path,

@@ -6,6 +6,7 @@ use crate::model::{Fabric, Pose};
 use crate::raster::RasterError;
 use crate::scene::Scene;
 
+use super::print_scorer::PrintScorer;
 use super::{ForwardRun, FrameScorer, Observations};
 
 /// Why a candidate could not be scored.
@@ -25,6 +26,8 @@ pub enum EvaluationError {
 pub struct FrameEvaluator {
     run: ForwardRun,
     scorer: FrameScorer,
+    /// Scores the print, when the scene has one.
+    print: Option<PrintScorer>,
 }
 
 impl FrameEvaluator {
@@ -41,6 +44,7 @@ impl FrameEvaluator {
             .with_silhouette_pull(&observations);
         FrameEvaluator {
             run,
+            print: PrintScorer::new(&observations, &scene.grid, pose),
             scorer: FrameScorer::shared(observations),
         }
     }
@@ -53,10 +57,17 @@ impl FrameEvaluator {
         self
     }
 
+    /// The evaluator with the print of its observations left out of the fit error.
+    #[must_use]
+    pub fn without_print(mut self) -> FrameEvaluator {
+        self.print = None;
+        self
+    }
+
     /// Simulates from `start` (the state at frame `frame − 1`) to `frame` with the driven
     /// points at `targets` (and frame `frame`'s tracks pulling), and returns the fit error
-    /// there: the fit cameras' silhouette error plus, when the tracks score, the track error
-    /// ([`ForwardRun::track_error`]). The reached state is then [`FrameEvaluator::state`].
+    /// there: the fit cameras' silhouette error plus, when the scene has a `[print]`, the
+    /// print error, and when the tracks score, the track error ([`ForwardRun::track_error`]). The reached state is then [`FrameEvaluator::state`].
     pub fn evaluate(
         &mut self,
         frame: u32,
@@ -65,8 +76,13 @@ impl FrameEvaluator {
     ) -> Result<Real, EvaluationError> {
         self.run.restore(frame.saturating_sub(1), start);
         self.run.advance(targets)?;
-        let silhouettes = self.scorer.fit_error(frame, &self.run.state().positions)?;
-        Ok(silhouettes + self.run.track_error())
+        let positions = &self.run.state().positions;
+        let silhouettes = self.scorer.fit_error(frame, positions)?;
+        let print = match &mut self.print {
+            Some(print) => print.error(frame, positions)?,
+            None => 0.0,
+        };
+        Ok(silhouettes + print + self.run.track_error())
     }
 
     /// The fit error of the flat cloth in `pose` at frame 0.

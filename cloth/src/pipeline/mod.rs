@@ -3,6 +3,7 @@
 mod attraction;
 mod forward;
 mod frame_evaluator;
+mod print_scorer;
 mod scorer;
 mod silhouette_pull;
 

@@ -6,6 +6,7 @@ use crate::math::{Real, Vec3};
 use crate::raster::{BitMask, MaskScore, ObservedMask, RasterError, SilhouetteRenderer};
 use crate::scene::{CameraUse, SceneData, SilhouettePull};
 
+use super::print_scorer::ObservedPrints;
 use super::silhouette_pull::{particle_triangles, pull_attractors, strays, ParticleTriangle};
 use super::Attraction;
 
@@ -13,15 +14,17 @@ use super::Attraction;
 /// precomputed) and shared between scorers, and its tracks when it has any.
 #[derive(Debug)]
 pub struct Observations {
-    triangles: Vec<[u32; 3]>,
-    cameras: Vec<Camera>,
+    pub(super) triangles: Vec<[u32; 3]>,
+    pub(super) cameras: Vec<Camera>,
     usage: Vec<CameraUse>,
     /// `masks[camera][frame]`.
-    masks: Vec<Vec<ObservedMask>>,
+    pub(super) masks: Vec<Vec<ObservedMask>>,
     attraction: Option<Arc<Attraction>>,
     silhouette_pull: Option<SilhouettePull>,
     /// For each particle, a triangle and weights that put a surface point on it.
     particle_triangles: Vec<ParticleTriangle>,
+    /// The fit cameras' prints, when the scene scores them.
+    pub(super) prints: Option<ObservedPrints>,
 }
 
 impl Observations {
@@ -44,6 +47,11 @@ impl Observations {
             } else {
                 Vec::new()
             },
+            prints: scene
+                .print
+                .as_ref()
+                .zip(data.prints.as_ref())
+                .map(|(print, masks)| ObservedPrints::new(print.weight, masks)),
         }
     }
 
@@ -96,6 +104,11 @@ impl Observations {
     /// The tracks that pull on the cloth while it is simulated, if the scene has any.
     pub fn attraction(&self) -> Option<&Arc<Attraction>> {
         self.attraction.as_ref()
+    }
+
+    /// Whether the scene's print scores in the fit error (it has a `[print]`).
+    pub fn has_print(&self) -> bool {
+        self.prints.is_some()
     }
 
     /// Indices of the cameras the fit uses.

@@ -1,9 +1,9 @@
 use image::RgbImage;
 
-use super::rasterize::triangle_spans;
+use super::surface::{Corner, SurfaceRaster};
 use super::{BitMask, DotTexture, DotTextureParams, PixelBox};
 use crate::camera::Camera;
-use crate::math::{Point2, Real, Vec3};
+use crate::math::{Real, Vec3};
 
 /// Settings of a [`TexturedRenderer`]. Plain data with defaults.
 #[derive(Clone, Debug, PartialEq)]
@@ -72,15 +72,9 @@ pub struct TexturedRenderer {
     params: TexturedParams,
     texture: DotTexture,
     light: Vec3,
-    projected: Vec<Option<Point2>>,
-    /// Per vertex: camera-space depth.
-    depth: Vec<Real>,
+    surface: SurfaceRaster,
     background: RgbImage,
     image: RgbImage,
-    /// Per pixel: 1 / depth of the nearest surface drawn so far (0: none).
-    inverse_depth: Vec<Real>,
-    coverage: BitMask,
-    bbox: PixelBox,
 }
 
 impl TexturedRenderer {
@@ -96,13 +90,9 @@ impl TexturedRenderer {
             params,
             texture,
             light,
-            projected: Vec::new(),
-            depth: Vec::new(),
+            surface: SurfaceRaster::new(),
             background: RgbImage::new(0, 0),
             image: RgbImage::new(0, 0),
-            inverse_depth: Vec::new(),
-            coverage: BitMask::new(0, 0),
-            bbox: PixelBox::EMPTY,
         }
     }
 
@@ -116,7 +106,7 @@ impl TexturedRenderer {
         &self.texture
     }
 
-    /// Renders `triangles` (indices into `positions`, world coordinates, and into `uvs`, the
+    /// Renders the mesh (`positions` and `triangles` as for the silhouette renderer, `uvs` its
     /// texture coordinates per vertex) as `camera` sees them. Triangles are skipped by the
     /// silhouette rasteriser's rules (a vertex behind the camera, an index out of range, zero
     /// area), and also when an index is out of range of `uvs`.
@@ -127,72 +117,28 @@ impl TexturedRenderer {
         uvs: &[(Real, Real)],
         triangles: &[[u32; 3]],
     ) -> &RgbImage {
-        self.prepare(camera);
-        camera.project_all(positions, &mut self.projected);
-        self.depth.clear();
-        self.depth
-            .extend(positions.iter().map(|p| camera.to_camera(p).z));
+        self.restore_background(camera, positions);
         let eye = camera.centre();
-        let width = camera.width();
-        let mut touched = PixelBox::EMPTY;
+        let (width, height) = (camera.width(), camera.height());
         for tri in triangles {
-            let Some(corners) = self.corners(positions, uvs, tri) else {
+            let Some(corners) = self.surface.corners(positions, uvs, tri) else {
                 continue;
             };
             let brightness = self.brightness(&corners, &eye);
-            let [a, b, c] = corners.map(|k| k.pixel);
-            let area2 = edge(&a, &b, &c);
             let Self {
                 texture,
                 image,
-                inverse_depth,
-                coverage,
+                surface,
                 ..
             } = self;
             let pixels: &mut [u8] = image;
-            let box_ = triangle_spans(a, b, c, width, camera.height(), |y, x0, x1| {
-                coverage.set_span(y, x0, x1);
-                let centre_y = y as Real + 0.5;
-                for x in x0..x1 {
-                    let q = Point2::new(x as Real + 0.5, centre_y);
-                    // Screen-space barycentrics, clamped: a covered centre may lie a rounding
-                    // error outside the triangle (the rasteriser's edge tolerance).
-                    let la = (edge(&b, &c, &q) / area2).max(0.0);
-                    let lb = (edge(&c, &a, &q) / area2).max(0.0);
-                    let lc = (edge(&a, &b, &q) / area2).max(0.0);
-                    let sum = la + lb + lc;
-                    // Only absurd coordinates (near `MAX_COORDINATE`) lose every weight; the pixel
-                    // is covered all the same, so it still gets the cloth.
-                    let l = if sum > 0.0 {
-                        [la / sum, lb / sum, lc / sum]
-                    } else {
-                        [1.0 / 3.0; 3]
-                    };
-                    // Perspective-correct: 1/z and uv/z are affine in undistorted image space.
-                    // Distortion bends that slightly across a triangle; at cloth-cell size the
-                    // error is a fraction of a texel.
-                    let w: Real = (0..3).map(|k| l[k] / corners[k].depth).sum();
-                    let i = y as usize * width as usize + x as usize;
-                    // Depths are finite and positive, so `w` is too: a plain compare will do.
-                    if w <= inverse_depth[i] {
-                        continue;
-                    }
-                    inverse_depth[i] = w;
-                    let (mut u, mut v) = (0.0, 0.0);
-                    for k in 0..3 {
-                        let weight = l[k] / corners[k].depth;
-                        u += weight * corners[k].uv.0;
-                        v += weight * corners[k].uv.1;
-                    }
-                    let colour = texture.colour(u / w, v / w);
-                    for (out, c) in pixels[3 * i..3 * i + 3].iter_mut().zip(colour) {
-                        *out = to_u8(c * brightness);
-                    }
+            surface.fill(&corners, width, height, |i, u, v| {
+                let colour = texture.colour(u, v);
+                for (out, c) in pixels[3 * i..3 * i + 3].iter_mut().zip(colour) {
+                    *out = to_u8(c * brightness);
                 }
             });
-            touched = touched.union(&box_);
         }
-        self.bbox = touched;
         &self.image
     }
 
@@ -203,51 +149,29 @@ impl TexturedRenderer {
 
     /// The pixels the last call drew cloth into: the silhouette of the same mesh.
     pub fn coverage(&self) -> &BitMask {
-        &self.coverage
+        &self.surface.coverage
     }
 
     /// The box holding every cloth pixel of the last call.
     pub fn bbox(&self) -> PixelBox {
-        self.bbox
+        self.surface.bbox
     }
 
     /// Sizes the buffers for `camera`, or restores the last call's box to background.
-    fn prepare(&mut self, camera: &Camera) {
+    fn restore_background(&mut self, camera: &Camera, positions: &[Vec3]) {
         let (width, height) = (camera.width(), camera.height());
-        if self.image.dimensions() != (width, height) {
+        let b = self.surface.bbox;
+        if self.surface.begin(camera, positions) {
             self.background = background(width, height, &self.params);
             self.image = self.background.clone();
-            self.inverse_depth = vec![0.0; width as usize * height as usize];
-            self.coverage = BitMask::new(width, height);
             return;
         }
-        let b = self.bbox;
-        self.coverage.clear_box(&b);
         let row = width as usize;
         for y in b.y0 as usize..b.y1 as usize {
             let (x0, x1) = (y * row + b.x0 as usize, y * row + b.x1 as usize);
-            self.inverse_depth[x0..x1].fill(0.0);
             let (image, background): (&mut [u8], &[u8]) = (&mut self.image, &self.background);
             image[3 * x0..3 * x1].copy_from_slice(&background[3 * x0..3 * x1]);
         }
-    }
-
-    fn corners(
-        &self,
-        positions: &[Vec3],
-        uvs: &[(Real, Real)],
-        tri: &[u32; 3],
-    ) -> Option<[Corner; 3]> {
-        let corner = |i: u32| {
-            let i = i as usize;
-            Some(Corner {
-                world: *positions.get(i)?,
-                pixel: (*self.projected.get(i)?)?,
-                depth: *self.depth.get(i)?,
-                uv: *uvs.get(i)?,
-            })
-        };
-        Some([corner(tri[0])?, corner(tri[1])?, corner(tri[2])?])
     }
 
     /// Two-sided Lambert: the normal is turned to face the camera, so the side in view is lit
@@ -264,21 +188,6 @@ impl TexturedRenderer {
         }
         (ambient + (1.0 - ambient) * normal.dot(&self.light).max(0.0)) as f32
     }
-}
-
-#[derive(Clone, Copy)]
-struct Corner {
-    world: Vec3,
-    pixel: Point2,
-    depth: Real,
-    uv: (Real, Real),
-}
-
-/// Twice the signed area of (a, b, q): the edge function, also the unnormalised barycentric of
-/// the vertex opposite the edge a–b.
-#[inline]
-fn edge(a: &Point2, b: &Point2, q: &Point2) -> Real {
-    (b.x - a.x) * (q.y - a.y) - (b.y - a.y) * (q.x - a.x)
 }
 
 #[inline]
@@ -393,7 +302,7 @@ mod tests {
                     if mask.get(x, y) {
                         // Every covered pixel got a surface (its depth was written).
                         let i = y as usize * cam.width() as usize + x as usize;
-                        drawn += u64::from(renderer.inverse_depth[i] > 0.0);
+                        drawn += u64::from(renderer.surface.inverse_depth[i] > 0.0);
                         differ += u64::from(px != background.get_pixel(x, y));
                     } else {
                         assert_eq!(px, background.get_pixel(x, y), "({x}, {y}) outside");

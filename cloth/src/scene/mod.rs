@@ -34,6 +34,7 @@
 mod driven_point;
 mod error;
 mod free_param;
+mod print_settings;
 mod result;
 #[allow(clippy::module_inception)] // one main type per file, named after it
 mod scene;
@@ -51,6 +52,7 @@ mod tests;
 pub use driven_point::DrivenPoint;
 pub use error::SceneError;
 pub use free_param::FreeParam;
+pub use print_settings::PrintSettings;
 pub use result::{CameraScore, FrameResult, RunResult};
 pub use scene::{InitialPose, Scene};
 pub use scene_camera::{CameraUse, SceneCamera};

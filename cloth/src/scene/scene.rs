@@ -6,7 +6,10 @@ use crate::model::{ClothGrid, Fabric, Pose};
 
 use super::scene_file::SceneFile;
 use super::toml_location::parse_error;
-use super::{DrivenPoint, FreeParam, SceneCamera, SceneError, SilhouettePull, TrackingSettings};
+use super::{
+    DrivenPoint, FreeParam, PrintSettings, SceneCamera, SceneError, SilhouettePull,
+    TrackingSettings,
+};
 
 /// How the cloth lies at frame 0.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -46,6 +49,9 @@ pub struct Scene {
     /// `[silhouette_pull]`: cloth the fit cameras see off their silhouettes is pulled back
     /// toward them while it is simulated; `None` (no table) simulates without.
     pub silhouette_pull: Option<SilhouettePull>,
+    /// `[print]`: the print the fit cameras saw scores in the fit error; `None` (no table)
+    /// scores the silhouettes alone.
+    pub print: Option<PrintSettings>,
 }
 
 impl Scene {

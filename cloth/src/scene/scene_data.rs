@@ -10,6 +10,9 @@ pub struct SceneData {
     pub scene: Scene,
     /// Observed silhouettes, `masks[camera][frame]`, cameras in `scene.cameras` order.
     pub masks: Vec<Vec<BitMask>>,
+    /// Observed prints, `prints[camera][frame]`, when the scene has a `[print]` table: the
+    /// fit cameras' masks, and none for validation cameras.
+    pub prints: Option<Vec<Vec<BitMask>>>,
     /// Known driven-point positions, `trajectories[driven][frame]`, in `scene.driven` order;
     /// `None` for a point whose motion is to be fitted.
     pub trajectories: Vec<Option<Vec<Vec3>>>,

@@ -34,6 +34,8 @@ pub(crate) struct SceneFile {
     pub tracking: Option<TrackingTable>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub silhouette_pull: Option<SilhouettePullTable>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub print: Option<PrintTable>,
 }
 
 /// `[scene]`.
@@ -216,6 +218,15 @@ pub(crate) struct SilhouettePullTable {
     /// px; absent means `SilhouettePull::DEFAULT_REACH`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reach: Option<u32>,
+}
+
+/// `[print]`: the cloth's print scores in the fit error.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PrintTable {
+    /// The print masks' directory, relative to the scene directory.
+    pub masks: PathBuf,
+    pub weight: Real,
 }
 
 /// `law = "linear" | "reciprocal" | "inverse-square"`: the names of `AttractionLaw`.

@@ -982,3 +982,46 @@ fn a_coarsened_scene_keeps_the_aspect_and_the_driven_points_places() {
     let close = parse(&text.replace("particle = [0, 0]", "particle = [19, 10]")).unwrap();
     assert_eq!(close.coarsened(11), None);
 }
+
+fn with_print(body: &str) -> String {
+    format!("{FIXTURE}\n[print]\n{body}\n")
+}
+
+#[test]
+fn print_is_absent_by_default_read_when_given_and_round_trips() {
+    assert_eq!(parse(FIXTURE).unwrap().print, None);
+    let s = parse(&with_print("masks = \"prints\"\nweight = 0.01")).expect("valid");
+    assert_eq!(
+        s.print,
+        Some(PrintSettings {
+            masks: "prints".into(),
+            weight: 0.01
+        })
+    );
+    assert_round_trips(&s);
+}
+
+#[test]
+fn print_weight_must_be_finite_and_positive_and_its_masks_inside_the_scene() {
+    for bad in ["0.0", "-0.1", "nan", "inf"] {
+        let err = rejected(
+            &with_print(&format!("masks = \"prints\"\nweight = {bad}")),
+            &["print.weight"],
+        );
+        assert_invalid_value(&err, "print.weight");
+    }
+    for bad in ["", "../prints", "/abs/prints", "./prints"] {
+        let err = rejected(
+            &with_print(&format!("masks = {bad:?}\nweight = 0.01")),
+            &["print.masks"],
+        );
+        assert_invalid_value(&err, "print.masks");
+    }
+    let err = rejected(&with_print("weight = 0.01"), &["masks"]);
+    assert!(matches!(err, SceneError::Parse { .. }), "{err:?}");
+    let err = rejected(
+        &with_print("masks = \"prints\"\nweight = 0.01\nwieght = 1.0"),
+        &["wieght"],
+    );
+    assert_parse_error(&err, "print.wieght");
+}

@@ -10,12 +10,12 @@ use crate::model::{ClothGrid, FabricParam, Pose};
 use crate::tracks::AttractorSettings;
 
 use super::scene_file::{
-    BoundsTable, CameraTable, ClothTable, DrivenTable, FitTable, InitialMode, SceneFile,
-    SceneTable, SilhouettePullTable, SimulationTable, SubstepsValue, TrackingTable,
+    BoundsTable, CameraTable, ClothTable, DrivenTable, FitTable, InitialMode, PrintTable,
+    SceneFile, SceneTable, SilhouettePullTable, SimulationTable, SubstepsValue, TrackingTable,
 };
 use super::{
-    CameraUse, DrivenPoint, FreeParam, InitialPose, Scene, SceneCamera, SceneError, SilhouettePull,
-    TrackingSettings,
+    CameraUse, DrivenPoint, FreeParam, InitialPose, PrintSettings, Scene, SceneCamera, SceneError,
+    SilhouettePull, TrackingSettings,
 };
 
 /// Substep cap for `substeps = "adaptive"` when `max_substeps` is omitted.
@@ -66,6 +66,7 @@ impl SceneFile {
             .silhouette_pull
             .map(|p| v.silhouette_pull(&p))
             .transpose()?;
+        let print = self.print.map(|p| v.print(p)).transpose()?;
 
         Ok(Scene {
             name,
@@ -81,6 +82,7 @@ impl SceneFile {
             sim,
             tracking,
             silhouette_pull,
+            print,
         })
     }
 }
@@ -198,17 +200,7 @@ impl Validator<'_> {
     /// `[tracking]`. The path must stay inside the scene directory so that the file can travel
     /// with the scene to workers.
     fn tracking(&self, t: TrackingTable) -> Result<TrackingSettings, SceneError> {
-        let inside = t
-            .tracks
-            .components()
-            .all(|c| matches!(c, Component::Normal(_)));
-        if t.tracks.as_os_str().is_empty() || !inside {
-            return Err(self.invalid(
-                "tracking.tracks",
-                &t.tracks,
-                "must be a relative path inside the scene directory",
-            ));
-        }
+        self.inside_scene("tracking.tracks", &t.tracks)?;
         if !(t.stiffness.is_finite() && t.stiffness >= 0.0) {
             return Err(self.invalid("tracking.stiffness", t.stiffness, "must be finite and >= 0"));
         }
@@ -234,6 +226,32 @@ impl Validator<'_> {
             },
             score,
         })
+    }
+
+    /// `[print]`. The directory must stay inside the scene directory so that its masks can
+    /// travel with the scene to workers.
+    fn print(&self, p: PrintTable) -> Result<PrintSettings, SceneError> {
+        self.inside_scene("print.masks", &p.masks)?;
+        if !(p.weight.is_finite() && p.weight > 0.0) {
+            return Err(self.invalid("print.weight", p.weight, "must be finite and > 0"));
+        }
+        Ok(PrintSettings {
+            masks: p.masks,
+            weight: p.weight,
+        })
+    }
+
+    /// A path that names something inside the scene directory: relative, plain components.
+    fn inside_scene(&self, field: &str, path: &Path) -> Result<(), SceneError> {
+        let inside = path.components().all(|c| matches!(c, Component::Normal(_)));
+        if path.as_os_str().is_empty() || !inside {
+            return Err(self.invalid(
+                field,
+                path,
+                "must be a relative path inside the scene directory",
+            ));
+        }
+        Ok(())
     }
 
     /// `[silhouette_pull]`.
@@ -583,6 +601,10 @@ impl From<&Scene> for SceneFile {
             silhouette_pull: s.silhouette_pull.map(|p| SilhouettePullTable {
                 rate: p.rate,
                 reach: Some(p.reach),
+            }),
+            print: s.print.as_ref().map(|p| PrintTable {
+                masks: p.masks.clone(),
+                weight: p.weight,
             }),
         }
     }

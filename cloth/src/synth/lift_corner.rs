@@ -64,6 +64,7 @@ impl SynthScene {
             SceneData {
                 scene: self.scene.clone(),
                 masks,
+                prints: None,
                 trajectories,
                 tracks: None,
             },
@@ -120,6 +121,7 @@ pub fn lift_corner(params: &LiftCornerParams) -> Result<SynthScene, CameraError>
         sim: SimParams::default(),
         tracking: None,
         silhouette_pull: None,
+        print: None,
     };
     let path = CornerPath::new(params.seed);
     let last = (scene.frames.max(2) - 1) as Real;

@@ -83,6 +83,14 @@ pub struct FitConfig {
     ///
     /// [`Trial::untracked`]: super::Trial::untracked
     pub untracked_search: bool,
+    /// Score the outer search's trials with the scene's print too. Off, the search ranks
+    /// fabrics by the silhouettes alone ([`Trial::unprinted`]) and the fits over every frame,
+    /// which give the result, score the print: scored everywhere, the default full fit walked
+    /// to stretch +97.6 % (README, "The print in the fit error"), and the search's trials
+    /// skip the print's rendering. Default off; no effect on a scene without a print.
+    ///
+    /// [`Trial::unprinted`]: super::Trial::unprinted
+    pub print_search: bool,
 }
 
 /// Continuation over frames: the outer search first fits the fabric to the first
@@ -241,6 +249,7 @@ impl Default for FitConfig {
             search_smoothness: None,
             rescue: false,
             untracked_search: false,
+            print_search: false,
         }
     }
 }

@@ -44,6 +44,9 @@ pub struct Trial {
     /// Simulate without the scene's tracks pulling (see `FitConfig::untracked_search`);
     /// `false`: they pull whenever the scene has them.
     pub untracked: bool,
+    /// Score without the scene's print (see `FitConfig::print_search`); `false`: it scores
+    /// whenever the scene has one.
+    pub unprinted: bool,
 }
 
 /// The fits of one trial run beside each other, one per look-ahead weight.
@@ -72,6 +75,7 @@ impl Trial {
             coarse: None,
             chains: None,
             untracked: false,
+            unprinted: false,
         }
     }
 
@@ -81,19 +85,22 @@ impl Trial {
     }
 
     /// An evaluator of the trial's frames on `simulated` (the scene as [`Trial::simulated`]
-    /// gives it): its fabric and pose, pulled by the observations' tracks unless `untracked`.
+    /// gives it): its fabric and pose, pulled by the observations' tracks unless `untracked`,
+    /// and scored by their print unless `unprinted`.
     pub fn evaluator(&self, simulated: &Scene, observations: &Arc<Observations>) -> FrameEvaluator {
-        let evaluator = FrameEvaluator::new(
+        let mut evaluator = FrameEvaluator::new(
             simulated,
             &self.fabric,
             &self.pose,
             Arc::clone(observations),
         );
         if self.untracked {
-            evaluator.without_tracks()
-        } else {
-            evaluator
+            evaluator = evaluator.without_tracks();
         }
+        if self.unprinted {
+            evaluator = evaluator.without_print();
+        }
+        evaluator
     }
 }
 

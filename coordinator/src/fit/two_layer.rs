@@ -105,9 +105,10 @@ async fn fit_async(
     let frames = config.frames.unwrap_or(scene.frames).clamp(1, scene.frames);
     let mut inner_evaluations = 0;
     // The search's trials simulate a coarser cloth where the scene's is finer (see
-    // `FitConfig::search_resolution`), and without the scene's tracks when asked (see
-    // `FitConfig::untracked_search`); the fits that give the result simulate the scene as it
-    // is, in fits of their own.
+    // `FitConfig::search_resolution`), without the scene's tracks when asked (see
+    // `FitConfig::untracked_search`), and score without its print unless asked (see
+    // `FitConfig::print_search`); the fits that give the result simulate and score the scene
+    // as it is, in fits of their own.
     let coarse = config
         .search_resolution
         .filter(|&side| scene.coarsened(side as usize).is_some());
@@ -121,13 +122,18 @@ async fn fit_async(
     if untracked {
         info!("the outer search runs without the tracks");
     }
-    let refit = coarse.is_some() || untracked;
+    let unprinted = !config.print_search && observations.has_print();
+    if unprinted {
+        info!("the outer search scores the silhouettes without the print");
+    }
+    let refit = coarse.is_some() || untracked || unprinted;
     let (tolerance, smoothness) = (config.search_tolerance, config.search_smoothness);
     let search = SearchTrials {
         coarse,
         tolerance,
         smoothness,
         untracked,
+        unprinted,
     };
     let (searched, ranking) = (|t| search.searched(t), |t| search.ranking(t));
 
@@ -594,6 +600,8 @@ struct SearchTrials {
     smoothness: Option<f64>,
     /// `Trial::untracked` of every search trial (`FitConfig::untracked_search`).
     untracked: bool,
+    /// `Trial::unprinted` of every search trial (not `FitConfig::print_search`).
+    unprinted: bool,
 }
 
 impl SearchTrials {
@@ -602,6 +610,7 @@ impl SearchTrials {
         Trial {
             coarse: self.coarse,
             untracked: self.untracked,
+            unprinted: self.unprinted,
             ..trial
         }
     }
@@ -737,6 +746,8 @@ mod tests {
     use crate::fit::{Continuation, InnerConfig};
     use clothfit_cloth::math::Vec3;
     use clothfit_cloth::model::FabricParam;
+    use clothfit_cloth::raster::BitMask;
+    use clothfit_cloth::scene::PrintSettings;
     use futures::FutureExt;
 
     const FRAMES: u32 = 60;
@@ -796,7 +807,10 @@ mod tests {
     }
 
     fn fit_by(runner: &impl TrialRunner, config: FitConfig) -> FitOutcome {
-        let data = super::super::small_lift_corner(FRAMES);
+        fit_of(&super::super::small_lift_corner(FRAMES), runner, config)
+    }
+
+    fn fit_of(data: &SceneData, runner: &impl TrialRunner, config: FitConfig) -> FitOutcome {
         let config = FitConfig {
             outer: AppsConfig {
                 max_evaluations: Some(200),
@@ -806,7 +820,7 @@ mod tests {
             ..config
         };
         let outcome = fit(
-            &data,
+            data,
             &config,
             runner,
             |_: &Progress| {},
@@ -828,11 +842,19 @@ mod tests {
 
     /// The fit by a [`Recorded`] stand-in, and the trials it ran.
     fn recorded_fit(config: FitConfig) -> (FitOutcome, Vec<(Trial, TrialOutcome)>) {
+        recorded_fit_of(&super::super::small_lift_corner(FRAMES), config)
+    }
+
+    /// [`recorded_fit`] of `data`.
+    fn recorded_fit_of(
+        data: &SceneData,
+        config: FitConfig,
+    ) -> (FitOutcome, Vec<(Trial, TrialOutcome)>) {
         let runner = Recorded {
             runner: lost_tail(),
             trials: Mutex::new(Vec::new()),
         };
-        let outcome = fit_by(&runner, config);
+        let outcome = fit_of(data, &runner, config);
         (outcome, runner.trials.into_inner().unwrap())
     }
 
@@ -1050,6 +1072,63 @@ mod tests {
         assert!(trials.iter().all(|(t, _)| !t.untracked));
         assert_eq!(untracked.fabric, outcome.fabric);
         assert_eq!(untracked.best.frame_errors, outcome.best.frame_errors);
+    }
+
+    /// On a scene with a print the search's trials score without it and the best fabric's fits
+    /// over every frame, which give the result, with it; asked to, the search scores it too.
+    #[test]
+    fn the_search_scores_without_the_print_unless_asked_and_the_result_with_it() {
+        let plain = super::super::small_lift_corner(FRAMES);
+        let mut printed = plain.clone();
+        printed.scene.print = Some(PrintSettings {
+            masks: "prints".into(),
+            weight: 0.2,
+        });
+        printed.prints = Some(
+            plain
+                .masks
+                .iter()
+                .map(|frames| {
+                    frames
+                        .iter()
+                        .map(|m| BitMask::new(m.width(), m.height()))
+                        .collect()
+                })
+                .collect(),
+        );
+        let (outcome, trials) = recorded_fit(FitConfig::default());
+        let (searched, searched_trials) = recorded_fit_of(&printed, FitConfig::default());
+        // The stand-in ignores what it scores, so the search is the plain scene's, flagged.
+        let search = &searched_trials[..trials.len()];
+        assert!(search.iter().all(|(t, _)| t.unprinted));
+        let unflagged: Vec<_> = search
+            .iter()
+            .map(|(t, o)| {
+                let t = Trial {
+                    unprinted: false,
+                    ..t.clone()
+                };
+                (t, o.clone())
+            })
+            .collect();
+        assert_eq!(unflagged, trials);
+        let refits = &searched_trials[trials.len()..];
+        assert!(!refits.is_empty() && refits.iter().all(|(t, _)| !t.unprinted));
+        assert!(refits.iter().all(|(t, _)| t.fabric == outcome.fabric));
+        assert_eq!(searched.fabric, outcome.fabric);
+
+        let (asked, asked_trials) = recorded_fit_of(
+            &printed,
+            FitConfig {
+                print_search: true,
+                ..FitConfig::default()
+            },
+        );
+        assert_eq!(
+            asked_trials, trials,
+            "scored everywhere: no fits of the result's own"
+        );
+        assert_eq!(asked.best.frame_errors, outcome.best.frame_errors);
     }
 
     /// The pilot and the candidates run at the search's own tolerance or smoothness; the fits

@@ -562,6 +562,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     if let Some(r) = o.rescue {
         config.rescue = r;
     }
+    if let Some(p) = o.print_search {
+        config.print_search = p;
+    }
     if let Some(u) = o.untracked_search {
         config.untracked_search = u;
     }
@@ -761,20 +764,22 @@ mod tests {
         }
     }
 
-    /// Rescue and the untracked search are off unless a job asks for them.
+    /// Rescue, the untracked search and the printed search are off unless a job asks for
+    /// them.
     #[test]
-    fn rescue_and_the_untracked_search_are_off_unless_asked_for() {
+    fn rescue_and_the_untracked_and_printed_searches_are_off_unless_asked_for() {
         let set = |r| {
             let config = fit_config(&pb::JobOptions {
                 rescue: r,
                 untracked_search: r,
+                print_search: r,
                 ..Default::default()
             });
-            [config.rescue, config.untracked_search]
+            [config.rescue, config.untracked_search, config.print_search]
         };
         assert_eq!(
             [set(None), set(Some(false)), set(Some(true))],
-            [[false; 2], [false; 2], [true; 2]]
+            [[false; 3], [false; 3], [true; 3]]
         );
     }
 

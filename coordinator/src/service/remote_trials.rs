@@ -80,6 +80,7 @@ impl RemoteTrials {
             pose: pb::Pose::from(&trial.pose),
             coarse: trial.coarse,
             untracked: trial.untracked,
+            unprinted: trial.unprinted,
             particles: scene.grid.len(),
             lost: AtomicBool::new(false),
         };
@@ -114,8 +115,9 @@ struct RemoteSteps<'a> {
     pose: pb::Pose,
     /// The trial's `coarse`, which each step carries.
     coarse: Option<u32>,
-    /// The trial's `untracked`, which each step carries.
+    /// The trial's `untracked` and `unprinted`, which each step carries.
     untracked: bool,
+    unprinted: bool,
     particles: usize,
     /// Set when a step got no answer: the fit's outcome is then not the trial's.
     lost: AtomicBool,
@@ -133,7 +135,7 @@ impl FrameStepper for RemoteSteps<'_> {
                 &self.fabric,
                 &self.pose,
                 self.coarse,
-                self.untracked,
+                (self.untracked, self.unprinted),
                 &step,
             )],
         };

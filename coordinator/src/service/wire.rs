@@ -101,6 +101,7 @@ pub fn candidate(id: u64, t: &Trial) -> pb::Candidate {
             lost_error: c.lost_error,
         }),
         untracked: t.untracked,
+        unprinted: t.unprinted,
     }
 }
 
@@ -176,6 +177,7 @@ pub fn trial(c: &pb::Candidate, scene: &Scene) -> Result<Trial, ConversionError>
         coarse: coarse(c)?,
         chains: chains(c)?,
         untracked: c.untracked,
+        unprinted: c.unprinted,
     })
 }
 
@@ -338,6 +340,9 @@ pub fn trial_key(t: &Trial) -> String {
     if t.untracked {
         key.push_str("-u");
     }
+    if t.unprinted {
+        key.push_str("-p");
+    }
     if let Some(tolerance) = t.tolerance {
         key.push_str(&format!("-t{:016x}", tolerance.to_bits()));
     }
@@ -354,14 +359,15 @@ pub fn trial_key(t: &Trial) -> String {
 }
 
 /// A frame step of the inner fit of `fabric` from `pose` (on the scene coarsened to
-/// `coarse`, when set; without its tracks when `untracked`) as a candidate, its start state inline (the pool leaves it out for a
-/// worker that holds it).
+/// `coarse`, when set; without its tracks when `untracked`, without its print when
+/// `unprinted`) as a candidate, its start state inline (the pool leaves it out for a worker
+/// that holds it).
 pub fn step_candidate(
     id: u64,
     fabric: &pb::Fabric,
     pose: &pb::Pose,
     coarse: Option<u32>,
-    untracked: bool,
+    (untracked, unprinted): (bool, bool),
     step: &FrameStep,
 ) -> pb::Candidate {
     let state = pb::ClothState::from(&step.start.state);
@@ -379,6 +385,7 @@ pub fn step_candidate(
         smoothness: None,
         chains: None,
         untracked,
+        unprinted,
         step: Some(pb::FrameStep {
             frame: step.frame,
             state_id,
@@ -400,6 +407,8 @@ pub struct StepInput {
     pub coarse: Option<u32>,
     /// The fit's `Trial::untracked`: the step simulates without the scene's tracks.
     pub untracked: bool,
+    /// The fit's `Trial::unprinted`: the step scores without the scene's print.
+    pub unprinted: bool,
     /// Particles of the cloth the step simulates, which its start state must have.
     pub particles: usize,
     pub frame: u32,
@@ -490,6 +499,7 @@ pub fn step_input(c: &pb::Candidate, scene: &Scene) -> Result<StepInput, Convers
         pose,
         coarse,
         untracked: c.untracked,
+        unprinted: c.unprinted,
         particles,
         frame: step.frame,
         state_id: step.state_id.clone(),
@@ -653,20 +663,26 @@ mod tests {
         }
     }
 
-    /// A trial's `untracked` crosses the wire, in a whole trial and in each of its frame steps,
-    /// and keys its results apart from the same trial's with the tracks.
+    /// A trial's `untracked` and `unprinted` cross the wire, in a whole trial and in each of
+    /// its frame steps, and key its results apart from the same trial's with the tracks and
+    /// the print.
     #[test]
-    fn a_trials_untracked_round_trips_in_trials_and_steps() {
+    fn a_trials_untracked_and_unprinted_round_trip_in_trials_and_steps() {
         let scene = crate::fit::small_lift_corner(5).scene;
         let tracked = Trial::new(scene.fabric, Default::default(), 5);
         let untracked = Trial {
             untracked: true,
             ..tracked.clone()
         };
-        for t in [&tracked, &untracked] {
+        let unprinted = Trial {
+            unprinted: true,
+            ..tracked.clone()
+        };
+        for t in [&tracked, &untracked, &unprinted] {
             assert_eq!(trial(&candidate(1, t), &scene).expect("valid"), *t);
         }
-        assert_ne!(trial_key(&tracked), trial_key(&untracked));
+        let keys = [&tracked, &untracked, &unprinted].map(trial_key);
+        assert!(keys[0] != keys[1] && keys[0] != keys[2] && keys[1] != keys[2]);
         let step = FrameStep {
             frame: 1,
             start: StartState::new(ClothState::at_rest(
@@ -681,9 +697,10 @@ mod tests {
             pb::Fabric::from(&scene.fabric),
             pb::Pose::from(&Pose::default()),
         );
-        for untracked in [false, true] {
-            let c = step_candidate(1, &fabric, &pose, None, untracked, &step);
-            assert_eq!(step_input(&c, &scene).expect("valid").untracked, untracked);
+        for flags in [(false, false), (true, false), (false, true)] {
+            let c = step_candidate(1, &fabric, &pose, None, flags, &step);
+            let input = step_input(&c, &scene).expect("valid");
+            assert_eq!((input.untracked, input.unprinted), flags);
         }
     }
 
