@@ -20,7 +20,7 @@ const START_TIMEOUT: Duration = Duration::from_secs(30);
 
 pub fn run(args: &DemoArgs) -> Result<()> {
     let scene = args.out.join("scene");
-    crate::commands::synth::write_fit_scene(&scene, args.resolution, args.frames)?;
+    crate::commands::synth::write_printed_scene(&scene, args.resolution, args.frames)?;
     // A store left by an earlier demo would resume its jobs: start clean.
     let store = args.out.join("coordinator");
     if store.exists() {

@@ -156,7 +156,21 @@ fn write_footage(
 /// Writes the default lift-corner scene for a fit only: masks and truth, no colour frames
 /// (the fit reads masks).
 pub fn write_fit_scene(dir: &Path, resolution: usize, frames: u32) -> Result<()> {
+    run(&fit_scene(dir, resolution, frames))
+}
+
+/// [`write_fit_scene`] with the colour frames and the fit cameras' prints, and a `[print]`
+/// table: the scene `clothfit synth` writes by default.
+pub fn write_printed_scene(dir: &Path, resolution: usize, frames: u32) -> Result<()> {
     run(&SynthArgs {
+        no_images: false,
+        print_weight: PrintSettings::SUGGESTED_WEIGHT,
+        ..fit_scene(dir, resolution, frames)
+    })
+}
+
+fn fit_scene(dir: &Path, resolution: usize, frames: u32) -> SynthArgs {
+    SynthArgs {
         preset: Preset::LiftCorner,
         out: dir.to_path_buf(),
         resolution,
@@ -168,7 +182,7 @@ pub fn write_fit_scene(dir: &Path, resolution: usize, frames: u32) -> Result<()>
         no_images: true,
         video: false,
         print_weight: 0.0,
-    })
+    }
 }
 
 fn reread(dir: &Path) -> Result<Scene> {
