@@ -329,3 +329,16 @@ fn the_print_tells_a_half_turned_cloth_from_the_true_one_where_silhouettes_canno
         "the half-turned cloth scores {half_turn} against the true one's {truth}"
     );
 }
+
+#[test]
+fn a_coarser_cloth_is_scored_with_its_own_triangles() {
+    let (data, _, _, fabric) = small_scene();
+    let coarse = data.scene.coarsened(4).expect("a coarser grid");
+    let pose = Pose::default();
+    let observations = Arc::new(Observations::new(&data));
+    let mut evaluator = FrameEvaluator::new(&coarse, &fabric, &pose, observations);
+    assert_eq!(evaluator.scorer().triangles(), coarse.grid.triangles());
+    // The flat coarse cloth covers what the scene's did at frame 0, but for its rims' pixels.
+    let error = evaluator.pose_error(&coarse, &pose).unwrap();
+    assert!(error < 0.05, "{error}");
+}

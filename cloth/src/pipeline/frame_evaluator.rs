@@ -45,7 +45,7 @@ impl FrameEvaluator {
         FrameEvaluator {
             run,
             print: PrintScorer::new(&observations, &scene.grid, pose),
-            scorer: FrameScorer::shared(observations),
+            scorer: FrameScorer::shared(observations).for_grid(&scene.grid),
         }
     }
 

@@ -73,6 +73,7 @@ pub(super) struct PrintScorer {
     /// Read on first use: a pose trial's evaluator scores frame 0 alone, with no print.
     map: Option<Arc<PrintMap>>,
     uvs: Vec<(Real, Real)>,
+    triangles: Vec<[u32; 3]>,
     renderer: PrintRenderer,
 }
 
@@ -90,6 +91,7 @@ impl PrintScorer {
             pose: *pose,
             map: None,
             uvs: (0..grid.len()).map(|i| grid.uv(i)).collect(),
+            triangles: grid.triangles(),
             renderer: PrintRenderer::new(),
         })
     }
@@ -112,7 +114,7 @@ impl PrintScorer {
             };
             let (simulated, bbox) =
                 self.renderer
-                    .render(&obs.cameras[c], positions, &self.uvs, &obs.triangles, &map);
+                    .render(&obs.cameras[c], positions, &self.uvs, &self.triangles, &map);
             let score = observed.score(simulated, &bbox)?;
             sum += score.normalised_xor(observed.area());
         }

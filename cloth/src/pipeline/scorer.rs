@@ -3,6 +3,7 @@ use std::sync::Arc;
 use crate::camera::Camera;
 use crate::dynamics::{Attractor, Simulator};
 use crate::math::{Real, Vec3};
+use crate::model::ClothGrid;
 use crate::raster::{BitMask, MaskScore, ObservedMask, RasterError, SilhouetteRenderer};
 use crate::scene::{CameraUse, SceneData, SilhouettePull};
 
@@ -15,6 +16,8 @@ use super::Attraction;
 #[derive(Debug)]
 pub struct Observations {
     pub(super) triangles: Vec<[u32; 3]>,
+    /// Particles of the scene's cloth.
+    particles: usize,
     pub(super) cameras: Vec<Camera>,
     usage: Vec<CameraUse>,
     /// `masks[camera][frame]`.
@@ -33,6 +36,7 @@ impl Observations {
         let scene = &data.scene;
         Observations {
             triangles: scene.grid.triangles(),
+            particles: scene.grid.len(),
             cameras: scene.cameras.iter().map(|c| c.camera.clone()).collect(),
             usage: scene.cameras.iter().map(|c| c.usage).collect(),
             masks: data
@@ -137,6 +141,8 @@ impl Observations {
 #[derive(Clone, Debug)]
 pub struct FrameScorer {
     observations: Arc<Observations>,
+    /// The scored mesh's triangles: the scene's, or a coarser cloth's (see [`Self::for_grid`]).
+    triangles: Arc<[[u32; 3]]>,
     renderer: SilhouetteRenderer,
 }
 
@@ -158,9 +164,20 @@ impl FrameScorer {
     /// A scorer over observations prepared once.
     pub fn shared(observations: Arc<Observations>) -> FrameScorer {
         FrameScorer {
+            triangles: observations.triangles.clone().into(),
             observations,
             renderer: SilhouetteRenderer::new(),
         }
+    }
+
+    /// The scorer for a cloth on `grid` (a coarser one than the scene's, in a coarse search),
+    /// whose particles the scene's triangles would join wrongly.
+    #[must_use]
+    pub fn for_grid(mut self, grid: &ClothGrid) -> FrameScorer {
+        if grid.len() != self.observations.particles {
+            self.triangles = grid.triangles().into();
+        }
+        self
     }
 
     /// The observations scored against.
@@ -170,7 +187,7 @@ impl FrameScorer {
 
     /// The mesh's triangles.
     pub fn triangles(&self) -> &[[u32; 3]] {
-        &self.observations.triangles
+        &self.triangles
     }
 
     /// Scores `positions` at `frame` in every camera, in scene order.
@@ -208,7 +225,7 @@ impl FrameScorer {
         let observed = obs.observed(camera, frame);
         let (mask, bbox) = self
             .renderer
-            .render(&obs.cameras[camera], positions, &obs.triangles);
+            .render(&obs.cameras[camera], positions, &self.triangles);
         let score = observed.score(mask, &bbox)?;
         Ok(CameraFrameScore {
             score,
@@ -221,7 +238,7 @@ impl FrameScorer {
     pub fn render(&mut self, camera: usize, positions: &[Vec3]) -> BitMask {
         let obs = &self.observations;
         self.renderer
-            .render(&obs.cameras[camera], positions, &obs.triangles)
+            .render(&obs.cameras[camera], positions, &self.triangles)
             .0
             .clone()
     }
