@@ -33,24 +33,21 @@ fn prepare(dir: &Path) -> Result<String> {
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let text = inline_calibrations(dir, &path, &text)?;
-    ensure_tracks(dir, &path, &text)?;
-    if let Ok(Scene {
-        print: Some(print), ..
-    }) = Scene::from_toml_str(&text, &path)
-    {
-        crate::commands::masks::ensure_prints(dir, &print.masks)?;
+    // A scene that does not parse has nothing to prepare; the loader reports what is wrong.
+    // Prints first: tracking loads the scene, which needs them.
+    if let Ok(scene) = Scene::from_toml_str(&text, &path) {
+        if let Some(print) = &scene.print {
+            crate::commands::masks::ensure_prints(dir, &print.masks)?;
+        }
+        ensure_tracks(dir, &scene)?;
     }
     Ok(text)
 }
 
 /// Tracks a scene once: when its `[tracking]` file is missing and is named after a method
 /// (`tracks/markers.json`), runs that tracker and writes the file.
-fn ensure_tracks(dir: &Path, path: &Path, text: &str) -> Result<()> {
-    let Ok(mut scene) = Scene::from_toml_str(text, path) else {
-        // The loader reports what is wrong with the file.
-        return Ok(());
-    };
-    let Some(tracking) = scene.tracking.take() else {
+fn ensure_tracks(dir: &Path, scene: &Scene) -> Result<()> {
+    let Some(tracking) = &scene.tracking else {
         return Ok(());
     };
     let file = dir.join(&tracking.tracks);
@@ -63,9 +60,14 @@ fn ensure_tracks(dir: &Path, path: &Path, text: &str) -> Result<()> {
         return Ok(());
     };
     info!(%method, tracks = %file.display(), "tracking the footage for [tracking]");
+    // Loaded without the tracks it is about to write.
+    let untracked = Scene {
+        tracking: None,
+        ..scene.clone()
+    };
     let data = load_scene_from(&PreparedSceneDir {
         dir,
-        scene_toml: scene.to_toml_string(),
+        scene_toml: untracked.to_toml_string(),
     })?;
     let params = TrackerParams::default();
     let mut footage = Footage::new(dir, &data, params.max_features)?;

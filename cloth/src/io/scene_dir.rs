@@ -121,7 +121,7 @@ pub fn load_scene_from(files: &impl SceneFiles) -> Result<SceneData, SceneError>
     let masks = scene
         .cameras
         .iter()
-        .map(|camera| load_masks(files, Path::new("masks"), camera, scene.frames))
+        .map(|camera| load_masks(files, Path::new("masks"), camera, scene.frames, true))
         .collect::<Result<_, _>>()?;
     // Validation cameras' prints are never scored, so none are read.
     let prints = scene
@@ -132,7 +132,7 @@ pub fn load_scene_from(files: &impl SceneFiles) -> Result<SceneData, SceneError>
                 .cameras
                 .iter()
                 .map(|camera| match camera.usage {
-                    CameraUse::Fit => load_masks(files, &print.masks, camera, scene.frames),
+                    CameraUse::Fit => load_masks(files, &print.masks, camera, scene.frames, false),
                     CameraUse::Validate => Ok(Vec::new()),
                 })
                 .collect::<Result<_, _>>()
@@ -194,12 +194,15 @@ fn read_text(files: &impl SceneFiles, rel: &Path) -> Result<String, SceneError> 
     })
 }
 
-/// Camera `camera`'s masks of frames 0..frames-1 from the mask directory `dir`.
+/// Camera `camera`'s masks of frames 0..frames-1 from the mask directory `dir`; with
+/// `cloth_at_first`, frame 0's must show some cloth (a silhouette anchors the fit; a print may
+/// be plain).
 fn load_masks(
     files: &impl SceneFiles,
     dir: &Path,
     camera: &SceneCamera,
     frames: u32,
+    cloth_at_first: bool,
 ) -> Result<Vec<BitMask>, SceneError> {
     let name = &camera.name;
     let expected = (camera.camera.width(), camera.camera.height());
@@ -239,8 +242,7 @@ fn load_masks(
                     found,
                 });
             }
-            // A silhouette anchors the fit; a print may be plain.
-            if frame == 0 && dir == Path::new("masks") && mask.count_ones() == 0 {
+            if cloth_at_first && frame == 0 && mask.count_ones() == 0 {
                 return Err(SceneError::EmptyFirstMask {
                     camera: name.clone(),
                     path,

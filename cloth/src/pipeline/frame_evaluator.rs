@@ -42,10 +42,11 @@ impl FrameEvaluator {
         let run = ForwardRun::new(scene, fabric, pose)
             .with_attraction(observations.attraction().cloned())
             .with_silhouette_pull(&observations);
+        let scorer = FrameScorer::shared(Arc::clone(&observations)).for_grid(&scene.grid);
         FrameEvaluator {
             run,
-            print: PrintScorer::new(&observations, &scene.grid, pose),
-            scorer: FrameScorer::shared(observations).for_grid(&scene.grid),
+            print: PrintScorer::new(&observations, &scene.grid, pose, scorer.shared_triangles()),
+            scorer,
         }
     }
 

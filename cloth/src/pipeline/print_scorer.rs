@@ -73,16 +73,19 @@ pub(super) struct PrintScorer {
     /// Read on first use: a pose trial's evaluator scores frame 0 alone, with no print.
     map: Option<Arc<PrintMap>>,
     uvs: Vec<(Real, Real)>,
-    triangles: Vec<[u32; 3]>,
+    /// The triangles of `grid`'s mesh, shared with the silhouette scorer.
+    triangles: Arc<[[u32; 3]]>,
     renderer: PrintRenderer,
 }
 
 impl PrintScorer {
-    /// A scorer for a cloth that lay flat in `pose`, or `None` when the scene has no print.
+    /// A scorer for a cloth on `grid` (whose mesh is `triangles`) that lay flat in `pose`, or
+    /// `None` when the scene has no print.
     pub(super) fn new(
         observations: &Arc<Observations>,
         grid: &ClothGrid,
         pose: &Pose,
+        triangles: Arc<[[u32; 3]]>,
     ) -> Option<PrintScorer> {
         observations.prints.as_ref()?;
         Some(PrintScorer {
@@ -91,7 +94,7 @@ impl PrintScorer {
             pose: *pose,
             map: None,
             uvs: (0..grid.len()).map(|i| grid.uv(i)).collect(),
-            triangles: grid.triangles(),
+            triangles,
             renderer: PrintRenderer::new(),
         })
     }

@@ -15,7 +15,7 @@ use super::Attraction;
 /// precomputed) and shared between scorers, and its tracks when it has any.
 #[derive(Debug)]
 pub struct Observations {
-    pub(super) triangles: Vec<[u32; 3]>,
+    pub(super) triangles: Arc<[[u32; 3]]>,
     /// Particles of the scene's cloth.
     particles: usize,
     pub(super) cameras: Vec<Camera>,
@@ -35,7 +35,7 @@ impl Observations {
     pub fn new(data: &SceneData) -> Observations {
         let scene = &data.scene;
         Observations {
-            triangles: scene.grid.triangles(),
+            triangles: scene.grid.triangles().into(),
             particles: scene.grid.len(),
             cameras: scene.cameras.iter().map(|c| c.camera.clone()).collect(),
             usage: scene.cameras.iter().map(|c| c.usage).collect(),
@@ -164,7 +164,7 @@ impl FrameScorer {
     /// A scorer over observations prepared once.
     pub fn shared(observations: Arc<Observations>) -> FrameScorer {
         FrameScorer {
-            triangles: observations.triangles.clone().into(),
+            triangles: Arc::clone(&observations.triangles),
             observations,
             renderer: SilhouetteRenderer::new(),
         }
@@ -188,6 +188,11 @@ impl FrameScorer {
     /// The mesh's triangles.
     pub fn triangles(&self) -> &[[u32; 3]] {
         &self.triangles
+    }
+
+    /// The mesh's triangles, to share with another renderer of the same mesh.
+    pub(super) fn shared_triangles(&self) -> Arc<[[u32; 3]]> {
+        Arc::clone(&self.triangles)
     }
 
     /// Scores `positions` at `frame` in every camera, in scene order.

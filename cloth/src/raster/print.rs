@@ -63,11 +63,6 @@ impl PrintMap {
         let texel = |t: Real| ((t * Real::from(n)) as i64).clamp(0, i64::from(n) - 1) as u32;
         self.texels.get(texel(u), texel(v))
     }
-
-    /// The texels, row `v`, column `u`.
-    pub fn texels(&self) -> &BitMask {
-        &self.texels
-    }
 }
 
 /// Renders where a mesh shows its print: the pixels whose nearest surface is print in a

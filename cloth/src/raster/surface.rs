@@ -138,9 +138,7 @@ impl SurfaceRaster {
         });
         self.bbox = self.bbox.union(&box_);
     }
-}
 
-impl SurfaceRaster {
     /// [`fill`](Self::fill) with 1/z, u/z and v/z stepped along each row instead of evaluated
     /// from barycentrics at every pixel: the same perspective-correct coordinates up to
     /// rounding, in a fraction of the time, for renderers that run on every trial (the print).
