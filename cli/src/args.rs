@@ -447,8 +447,8 @@ pub struct JobOptionArgs {
     /// with it.
     #[arg(long)]
     pub untracked_search: bool,
-    /// Score the outer search's trials with the scene's `[print]` too, not only the fits over
-    /// every frame that give the result.
+    /// Score the trials that rank fabrics (pose trials, pilot, candidates) with the scene's
+    /// `[print]` too, not only the fits over every frame.
     #[arg(long)]
     pub print_search: bool,
     /// Weight of the driven points' squared acceleration (per m², in m per frame²) added to

@@ -83,11 +83,12 @@ pub struct FitConfig {
     ///
     /// [`Trial::untracked`]: super::Trial::untracked
     pub untracked_search: bool,
-    /// Score the outer search's trials with the scene's print too. Off, the search ranks
-    /// fabrics by the silhouettes alone ([`Trial::unprinted`]) and the fits over every frame,
-    /// which give the result, score the print: scored everywhere, the default full fit walked
-    /// to stretch +97.6 % (README, "The print in the fit error"), and the search's trials
-    /// skip the print's rendering. Default off; no effect on a scene without a print.
+    /// Score the trials that rank fabrics (pose trials, pilot, candidates) with the scene's
+    /// print too. Off, they score the silhouettes alone ([`Trial::unprinted`]) and the fits
+    /// over every frame, which give the result, score the print: scored everywhere, the
+    /// default full fit walked to stretch +97.6 % (README, "The print in the fit error"), and
+    /// the ranking trials skip the print's rendering. Default off; no effect on a scene
+    /// without a print.
     ///
     /// [`Trial::unprinted`]: super::Trial::unprinted
     pub print_search: bool,

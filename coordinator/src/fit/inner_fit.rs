@@ -375,21 +375,51 @@ pub fn replay(
 /// [`replay`] with `evaluator`, made for `scene`'s fabric and `pose` (with or without the
 /// tracks, as the fit that found `driven` simulated).
 pub fn replay_with(
-    mut evaluator: FrameEvaluator,
+    evaluator: FrameEvaluator,
     scene: &Scene,
     pose: &Pose,
     driven: &[Vec<Vec3>],
 ) -> Result<Vec<Vec<Vec3>>, String> {
+    let mut positions = vec![scene.grid.flat_positions(pose)];
+    replay_each(evaluator, scene, pose, driven, |state, _| {
+        positions.push(state.positions.clone());
+    })?;
+    Ok(positions)
+}
+
+/// The fit error of every frame after the first when `driven` moves the driven points from
+/// `pose`, as `evaluator` scores them: a fit's frame errors by another measure.
+pub fn replay_errors(
+    evaluator: FrameEvaluator,
+    scene: &Scene,
+    pose: &Pose,
+    driven: &[Vec<Vec3>],
+) -> Result<Vec<f64>, String> {
+    let mut errors = Vec::with_capacity(driven.len());
+    replay_each(evaluator, scene, pose, driven, |_, error| {
+        errors.push(error)
+    })?;
+    Ok(errors)
+}
+
+/// Simulates `driven` from the resting cloth in `pose`, handing each frame's state and fit
+/// error to `visit`.
+fn replay_each(
+    mut evaluator: FrameEvaluator,
+    scene: &Scene,
+    pose: &Pose,
+    driven: &[Vec<Vec3>],
+    mut visit: impl FnMut(&ClothState, f64),
+) -> Result<(), String> {
     let mut state = ClothState::at_rest(scene.grid.flat_positions(pose));
-    let mut positions = vec![state.positions.clone()];
     for (frame, targets) in (1..).zip(driven.iter().skip(1)) {
-        evaluator
+        let error = evaluator
             .evaluate(frame, &state, targets)
             .map_err(|e| format!("replaying frame {frame}: {e}"))?;
         state = evaluator.state().clone();
-        positions.push(state.positions.clone());
+        visit(&state, error);
     }
-    Ok(positions)
+    Ok(())
 }
 
 /// Where the driven points may go: into the view of a fit camera, and no further than one

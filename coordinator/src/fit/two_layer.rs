@@ -13,11 +13,11 @@ use crate::apps::{
 };
 
 use super::fit_config::followed_frames;
-use super::inner_fit::{ranking_error, replay_with, InnerFit};
+use super::inner_fit::{ranking_error, replay_errors, replay_with, InnerFit};
 use super::pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 use super::trial::{Chains, Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
 use super::FitConfig;
-use tracing::info;
+use tracing::{info, warn};
 
 /// Fewest frames the inner fit runs to choose between poses that frame 0 cannot tell apart.
 const POSE_TRIAL_FRAMES: u32 = 10;
@@ -105,10 +105,10 @@ async fn fit_async(
     let frames = config.frames.unwrap_or(scene.frames).clamp(1, scene.frames);
     let mut inner_evaluations = 0;
     // The search's trials simulate a coarser cloth where the scene's is finer (see
-    // `FitConfig::search_resolution`), without the scene's tracks when asked (see
-    // `FitConfig::untracked_search`), and score without its print unless asked (see
-    // `FitConfig::print_search`); the fits that give the result simulate and score the scene
-    // as it is, in fits of their own.
+    // `FitConfig::search_resolution`) and without the scene's tracks when asked (see
+    // `FitConfig::untracked_search`), and its ranking trials score without its print unless
+    // asked (see `FitConfig::print_search`); the fits that give the result simulate and score
+    // the scene as it is, in fits of their own where the search's differ.
     let coarse = config
         .search_resolution
         .filter(|&side| scene.coarsened(side as usize).is_some());
@@ -126,7 +126,7 @@ async fn fit_async(
     if unprinted {
         info!("the outer search scores the silhouettes without the print");
     }
-    let refit = coarse.is_some() || untracked || unprinted;
+    let refit_whole = coarse.is_some() || untracked;
     let (tolerance, smoothness) = (config.search_tolerance, config.search_smoothness);
     let search = SearchTrials {
         coarse,
@@ -136,6 +136,11 @@ async fn fit_async(
         unprinted,
     };
     let (searched, ranking) = (|t| search.searched(t), |t| search.ranking(t));
+    let follow = Follow {
+        scene,
+        observations: &observations,
+        lost_error: config.lost_error(),
+    };
 
     let (pose, pose_estimate) = match scene.initial {
         InitialPose::Known(pose) => (pose, None),
@@ -210,6 +215,9 @@ async fn fit_async(
         .as_ref()
         .map_or(frames, |c| c.first_frames.clamp(1, frames));
     let mut best: Option<(Fabric, TrialOutcome)> = None;
+    // Whether `best` is a ranking trial's, a fabric candidate's, rather than a fit over
+    // every frame.
+    let mut best_ranked = false;
     // The driven motion every candidate of the next stage starts from (see `FitConfig::guide`).
     let mut guide: Option<Arc<Guide>> = None;
     let mut failure = None;
@@ -242,12 +250,11 @@ async fn fit_async(
             );
             // The pilot: the start's own motion, which every candidate of the stage then
             // starts from, so that they are compared from the same start.
-            let pilot = runner
-                .run(ranking(Trial::new(fabric_at(&x), pose, stage_frames)))
-                .await;
-            inner_evaluations += pilot.evaluations;
-            if pilot.failure.is_none() {
-                guide = Some(followed_motion(&pilot, config.lost_error()));
+            let pilot = ranking(Trial::new(fabric_at(&x), pose, stage_frames));
+            let outcome = runner.run(pilot.clone()).await;
+            inner_evaluations += outcome.evaluations;
+            if outcome.failure.is_none() {
+                guide = Some(follow.motion(&pilot, &outcome));
             }
         }
         let offset = Offset {
@@ -285,8 +292,10 @@ async fn fit_async(
         let Some((fabric, outcome)) = tally.best else {
             break;
         };
-        if cancel.load(Ordering::Relaxed) || (stage_frames == frames && refit) {
+        if cancel.load(Ordering::Relaxed) || (stage_frames == frames && (refit_whole || unprinted))
+        {
             best = Some((fabric, outcome));
+            best_ranked = true;
             break;
         }
         if stage_frames == frames {
@@ -310,18 +319,20 @@ async fn fit_async(
             frames, "the stage's best fabric over every frame"
         );
         let whole = searched(Trial::new(fabric, pose, frames));
-        let (whole, evaluations) = fit_every_frame(runner, whole, config, &outcome).await?;
+        let candidate = ranking(Trial::new(fabric, pose, stage_frames));
+        let from = follow.motion(&candidate, &outcome);
+        let (outcome, evaluations) = fit_every_frame(runner, whole.clone(), config, from).await?;
         inner_evaluations += evaluations;
+        let followed = follow.errors(&whole, &outcome);
         let next = config
             .continuation
             .as_ref()
-            .and_then(|c| c.next_stage(stage_frames, &whole.frame_errors));
+            .and_then(|c| c.next_stage(stage_frames, &followed));
         if next.is_some() {
             // The next stage's frames are those `whole` followed.
-            guide = config
-                .guide
-                .then(|| followed_motion(&whole, config.lost_error()));
+            guide = config.guide.then(|| follow.motion(&whole, &outcome));
         }
+        let whole = outcome;
         best = lowest_whole(best, (fabric, whole));
         match next {
             Some(n) => stage_frames = n,
@@ -335,13 +346,19 @@ async fn fit_async(
     // Until the refit replaces it, the outcome is a search trial's, simulated as the search
     // simulates.
     let mut untracked_outcome = untracked;
-    if refit && !cancel.load(Ordering::Relaxed) {
+    if (refit_whole || best_ranked) && !cancel.load(Ordering::Relaxed) {
         info!(
             frames,
             "the best fabric over every frame, simulated as the scene is"
         );
+        let found = if best_ranked {
+            ranking(Trial::new(fabric, pose, frames))
+        } else {
+            searched(Trial::new(fabric, pose, frames))
+        };
+        let from = follow.motion(&found, &outcome);
         let fine = Trial::new(fabric, pose, frames);
-        let (fine, evaluations) = fit_every_frame(runner, fine, config, &outcome).await?;
+        let (fine, evaluations) = fit_every_frame(runner, fine, config, from).await?;
         inner_evaluations += evaluations;
         outcome = fine;
         untracked_outcome = false;
@@ -388,18 +405,17 @@ fn lowest_whole(
     }
 }
 
-/// [`best_lookahead`] of `trial` (over every frame) started from `from`'s motion as far as it
-/// followed the cloth, when guides are on; a fit that failed with every weight is no fit.
+/// [`best_lookahead`] of `trial` (over every frame) started from the motion `from` (another
+/// fit's, as far as it followed the cloth), when guides are on; a fit that failed with every
+/// weight is no fit.
 async fn fit_every_frame(
     runner: &impl TrialRunner,
     trial: Trial,
     config: &FitConfig,
-    from: &TrialOutcome,
+    from: Arc<Guide>,
 ) -> Result<(TrialOutcome, u64), FitError> {
     let trial = Trial {
-        guide: config
-            .guide
-            .then(|| followed_motion(from, config.lost_error())),
+        guide: config.guide.then_some(from),
         ..trial
     };
     let (outcome, evaluations) = best_lookahead(runner, trial, config, None).await;
@@ -505,10 +521,46 @@ fn ranked(a: &TrialOutcome, b: &TrialOutcome) -> std::cmp::Ordering {
     (a.abandoned_at.is_some().cmp(&b.abandoned_at.is_some())).then(error(a).total_cmp(&error(b)))
 }
 
-/// `outcome`'s driven motion up to the first frame it lost: a lost motion is no start.
-fn followed_motion(outcome: &TrialOutcome, lost_error: f64) -> Arc<Guide> {
-    let followed = followed_frames(&outcome.frame_errors, lost_error).min(outcome.driven.len());
-    Arc::new(outcome.driven[..followed].to_vec())
+/// How far a fit followed the cloth: up to the first frame whose error by the silhouettes (and
+/// the tracks' score) is above `FitConfig::lost_error`. That threshold is one of silhouettes,
+/// so a fit that scored the print too is judged by replaying its motion without it.
+struct Follow<'a> {
+    scene: &'a Scene,
+    observations: &'a Arc<Observations>,
+    lost_error: f64,
+}
+
+impl Follow<'_> {
+    /// `outcome`'s frame errors, `trial`'s fit, without the print.
+    fn errors(&self, trial: &Trial, outcome: &TrialOutcome) -> Vec<f64> {
+        if trial.unprinted || !self.observations.has_print() || outcome.driven.len() < 2 {
+            return outcome.frame_errors.clone();
+        }
+        let unprinted = Trial {
+            unprinted: true,
+            ..trial.clone()
+        };
+        let simulated = unprinted.simulated(self.scene);
+        let evaluator = unprinted.evaluator(&simulated, self.observations);
+        match replay_errors(evaluator, &simulated, &trial.pose, &outcome.driven) {
+            Ok(later) => (outcome.frame_errors.iter().take(1).copied())
+                .chain(later)
+                .collect(),
+            Err(reason) => {
+                // The print only adds to a frame's error, so the fit followed no further.
+                warn!(%reason, "a fit's motion did not replay; judged with its print");
+                outcome.frame_errors.clone()
+            }
+        }
+    }
+
+    /// `outcome`'s driven motion, `trial`'s fit, up to the first frame it lost: a lost motion
+    /// is no start.
+    fn motion(&self, trial: &Trial, outcome: &TrialOutcome) -> Arc<Guide> {
+        let errors = self.errors(trial, outcome);
+        let followed = followed_frames(&errors, self.lost_error).min(outcome.driven.len());
+        Arc::new(outcome.driven[..followed].to_vec())
+    }
 }
 
 /// The scene's fabric with its free parameters set to `x` (in the order of `scene.free`).
@@ -600,17 +652,17 @@ struct SearchTrials {
     smoothness: Option<f64>,
     /// `Trial::untracked` of every search trial (`FitConfig::untracked_search`).
     untracked: bool,
-    /// `Trial::unprinted` of every search trial (not `FitConfig::print_search`).
+    /// `Trial::unprinted` of the trials that rank fabrics (not `FitConfig::print_search`).
     unprinted: bool,
 }
 
 impl SearchTrials {
-    /// `trial` as one of the search's fits over every frame, which choose the next stage.
+    /// `trial` as one of the search's fits over every frame, which choose the next stage and,
+    /// unless the search simulates another cloth, give the result: they score the print.
     fn searched(self, trial: Trial) -> Trial {
         Trial {
             coarse: self.coarse,
             untracked: self.untracked,
-            unprinted: self.unprinted,
             ..trial
         }
     }
@@ -620,6 +672,7 @@ impl SearchTrials {
         Trial {
             tolerance: self.tolerance,
             smoothness: self.smoothness,
+            unprinted: self.unprinted,
             ..self.searched(trial)
         }
     }
@@ -1074,48 +1127,98 @@ mod tests {
         assert_eq!(untracked.best.frame_errors, outcome.best.frame_errors);
     }
 
-    /// On a scene with a print the search's trials score without it and the best fabric's fits
-    /// over every frame, which give the result, with it; asked to, the search scores it too.
-    #[test]
-    fn the_search_scores_without_the_print_unless_asked_and_the_result_with_it() {
-        let plain = super::super::small_lift_corner(FRAMES);
-        let mut printed = plain.clone();
-        printed.scene.print = Some(PrintSettings {
+    /// `data` with a `[print]` of weight 0.2 whose prints show nothing, or, if `frame_0`, the
+    /// whole silhouette at frame 0 and nothing after it.
+    fn with_print(mut data: SceneData, frame_0: bool) -> SceneData {
+        data.scene.print = Some(PrintSettings {
             masks: "prints".into(),
             weight: 0.2,
         });
-        printed.prints = Some(
-            plain
-                .masks
-                .iter()
-                .map(|frames| {
-                    frames
-                        .iter()
-                        .map(|m| BitMask::new(m.width(), m.height()))
-                        .collect()
+        let prints = data.masks.iter().map(|frames| {
+            (frames.iter().enumerate())
+                .map(|(k, m)| match k {
+                    0 if frame_0 => m.clone(),
+                    _ => BitMask::new(m.width(), m.height()),
                 })
-                .collect(),
-        );
+                .collect()
+        });
+        data.prints = Some(prints.collect());
+        data
+    }
+
+    /// A fit that scored the print is judged by its silhouettes alone, as `lost_error` is set:
+    /// the true motion follows the cloth through every frame although its print, against
+    /// prints that vanish after frame 0, scores far above the threshold there.
+    #[test]
+    fn a_fit_that_scored_the_print_follows_as_far_as_its_silhouettes() {
+        let frames = 20;
+        let synth = clothfit_cloth::synth::lift_corner(&clothfit_cloth::synth::LiftCornerParams {
+            resolution: 4,
+            frames,
+            image_size: (64, 48),
+            ..Default::default()
+        })
+        .unwrap();
+        let pose = Pose::default();
+        let data = with_print(synth.render(&pose).unwrap().0, true);
+        let observations = Arc::new(Observations::new(&data));
+        let follow = Follow {
+            scene: &data.scene,
+            observations: &observations,
+            lost_error: 0.05,
+        };
+        let trial = Trial::new(synth.fabric, pose, frames);
+        let scored = |trial: &Trial| {
+            let evaluator = trial.evaluator(&data.scene, &observations);
+            let later = replay_errors(evaluator, &data.scene, &pose, &synth.driven).unwrap();
+            let errors: Vec<f64> = std::iter::once(0.0).chain(later).collect();
+            TrialOutcome {
+                total_error: errors.iter().sum(),
+                frame_errors: errors,
+                driven: synth.driven.clone(),
+                evaluations: 0,
+                abandoned_at: None,
+                failure: None,
+            }
+        };
+        let printed = scored(&trial);
+        assert_eq!(printed.frame_errors.len(), frames as usize);
+        assert!(printed.frame_errors[1..].iter().all(|e| *e > 1.0));
+        let silhouettes = follow.errors(&trial, &printed);
+        assert!(silhouettes.iter().all(|e| *e < 1e-9), "{silhouettes:?}");
+        assert_eq!(follow.motion(&trial, &printed).len(), frames as usize);
+        // An unprinted fit's errors are the silhouettes' already.
+        let unprinted = Trial {
+            unprinted: true,
+            ..trial
+        };
+        let outcome = scored(&unprinted);
+        assert_eq!(outcome.frame_errors, silhouettes);
+        assert_eq!(follow.errors(&unprinted, &printed), printed.frame_errors);
+    }
+
+    /// On a scene with a print the search's ranking trials score without it and its fits over
+    /// every frame, which give the result, with it, so that the result needs no fits of its
+    /// own; asked to, the ranking trials score it too.
+    #[test]
+    fn the_search_ranks_without_the_print_unless_asked_and_fits_every_frame_with_it() {
+        let printed = with_print(super::super::small_lift_corner(FRAMES), false);
         let (outcome, trials) = recorded_fit(FitConfig::default());
         let (searched, searched_trials) = recorded_fit_of(&printed, FitConfig::default());
-        // The stand-in ignores what it scores, so the search is the plain scene's, flagged.
-        let search = &searched_trials[..trials.len()];
-        assert!(search.iter().all(|(t, _)| t.unprinted));
-        let unflagged: Vec<_> = search
-            .iter()
-            .map(|(t, o)| {
-                let t = Trial {
-                    unprinted: false,
-                    ..t.clone()
-                };
-                (t, o.clone())
-            })
-            .collect();
-        assert_eq!(unflagged, trials);
-        let refits = &searched_trials[trials.len()..];
-        assert!(!refits.is_empty() && refits.iter().all(|(t, _)| !t.unprinted));
-        assert!(refits.iter().all(|(t, _)| t.fabric == outcome.fabric));
+        // The stand-in ignores what it scores, so the fit is the plain scene's, flagged: the
+        // trials over fewer frames rank fabrics, those over every frame give the result.
+        assert_eq!(searched_trials.len(), trials.len());
+        for ((t, o), plain) in searched_trials.iter().zip(&trials) {
+            assert_eq!(t.unprinted, t.frames < FRAMES, "{t:?}");
+            let unflagged = Trial {
+                unprinted: false,
+                ..t.clone()
+            };
+            assert_eq!(&(unflagged, o.clone()), plain);
+        }
+        assert!(searched_trials.iter().any(|(t, _)| t.unprinted));
         assert_eq!(searched.fabric, outcome.fabric);
+        assert_eq!(searched.best.frame_errors, outcome.best.frame_errors);
 
         let (asked, asked_trials) = recorded_fit_of(
             &printed,
@@ -1124,10 +1227,13 @@ mod tests {
                 ..FitConfig::default()
             },
         );
-        assert_eq!(
-            asked_trials, trials,
-            "scored everywhere: no fits of the result's own"
-        );
+        // Scored everywhere, the same fabrics are tried and no fits of the result's own run;
+        // only the guides, judged by the replayed silhouettes, differ.
+        assert!(asked_trials.iter().all(|(t, _)| !t.unprinted));
+        let fabrics = |trials: &[(Trial, TrialOutcome)]| -> Vec<(Fabric, u32)> {
+            trials.iter().map(|(t, _)| (t.fabric, t.frames)).collect()
+        };
+        assert_eq!(fabrics(&asked_trials), fabrics(&trials));
         assert_eq!(asked.best.frame_errors, outcome.best.frame_errors);
     }
 
