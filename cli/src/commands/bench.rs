@@ -11,11 +11,12 @@ use clothfit_cloth::dynamics::Substeps;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{ClothGrid, Fabric, Pose};
 use clothfit_cloth::pipeline::FrameScorer;
-use clothfit_cloth::scene::{CameraUse, InitialPose, SceneData, SilhouettePull};
+use clothfit_cloth::scene::{CameraUse, InitialPose, PrintSettings, SceneData, SilhouettePull};
 use clothfit_cloth::synth::{lift_corner, LiftCornerParams, SynthScene};
 use clothfit_coordinator::apps::AppsConfig;
 use clothfit_coordinator::fit::{fit_local, FitConfig, FitOutcome, InnerConfig};
 
+use super::synth::prints_in_memory;
 use crate::accuracy::{driven_errors, mean, percent_error, vertex_error};
 use crate::args::BenchFitArgs;
 use crate::plots::{line_plot, Series};
@@ -26,6 +27,9 @@ struct Variant {
     config: FitConfig,
     /// Fit the scene with this `[silhouette_pull]` instead of its own.
     pull: Option<SilhouettePull>,
+    /// Fit the scene with the fit cameras' prints, as `clothfit synth` writes them, and a
+    /// `[print]` of the suggested weight.
+    print: bool,
 }
 
 /// The silhouette pull's rate in the "silhouette pull" variant, 1/s²: the rate the README's
@@ -39,6 +43,8 @@ const SMOOTHNESS: f64 = 10.0;
 /// The synthetic scene both modes fit, rendered in memory, and the settings they start from.
 struct Setup {
     synth: SynthScene,
+    /// The seed of the scene's motion and of its print's dots.
+    seed: u64,
     data: SceneData,
     truth_positions: Vec<Vec<Vec3>>,
     config: FitConfig,
@@ -60,11 +66,25 @@ impl Setup {
         }
         let config = fit_config(args.threads, args.max_evaluations);
         Ok(Setup {
+            seed: params.seed,
             synth,
             data,
             truth_positions,
             config,
         })
+    }
+
+    /// The scene with the fit cameras' prints and a `[print]` of the suggested weight.
+    fn printed(&self) -> Result<SceneData> {
+        let mut data = self.data.clone();
+        let prints = prints_in_memory(&data.scene, &self.truth_positions, &data.masks, self.seed)
+            .context("printing the synthetic scene")?;
+        data.prints = Some(prints);
+        data.scene.print = Some(PrintSettings {
+            masks: "prints".into(),
+            weight: PrintSettings::SUGGESTED_WEIGHT,
+        });
+        Ok(data)
     }
 
     fn truth(&self) -> Truth<'_> {
@@ -112,6 +132,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             name: "default",
             config: base.clone(),
             pull: None,
+            print: false,
         },
         Variant {
             name: "no early abandonment",
@@ -120,6 +141,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "no warm start",
@@ -131,6 +153,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "no cache",
@@ -146,6 +169,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "adaptive step",
@@ -157,6 +181,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "complete waves",
@@ -168,6 +193,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "no guide",
@@ -176,6 +202,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "no continuation",
@@ -184,6 +211,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "no look-ahead",
@@ -196,6 +224,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "one look-ahead",
@@ -204,6 +233,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "half-resolution search",
@@ -212,6 +242,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "4 mm search tolerance",
@@ -220,6 +251,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "rescue",
@@ -228,6 +260,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "smoothness",
@@ -237,6 +270,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "smoothed final fits",
@@ -247,6 +281,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "final fits unsmoothed",
@@ -255,6 +290,7 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 ..base.clone()
             },
             pull: None,
+            print: false,
         },
         Variant {
             name: "silhouette pull",
@@ -263,6 +299,22 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
                 rate: SILHOUETTE_PULL_RATE,
                 reach: SilhouettePull::DEFAULT_REACH,
             }),
+            print: false,
+        },
+        Variant {
+            name: "print",
+            config: base.clone(),
+            pull: None,
+            print: true,
+        },
+        Variant {
+            name: "print in the search",
+            config: FitConfig {
+                print_search: true,
+                ..base.clone()
+            },
+            pull: None,
+            print: true,
         },
     ];
     if let Some(unknown) = (args.variants.iter()).find(|n| !variants.iter().any(|v| v.name == **n))
@@ -304,16 +356,21 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         "IoU avg",
         "IoU min"
     );
+    let printed = match selected.iter().any(|v| v.print) {
+        true => Some(setup.printed()?),
+        false => None,
+    };
     for v in selected {
         let pulled;
-        let data = match v.pull {
-            Some(pull) => {
+        let data = match (v.pull, &printed) {
+            (Some(pull), _) => {
                 let mut d = data.clone();
                 d.scene.silhouette_pull = Some(pull);
                 pulled = d;
                 &pulled
             }
-            None => data,
+            (None, Some(printed)) if v.print => printed,
+            (None, _) => data,
         };
         let outcome = fit_local(data, &v.config, |_| {}, Arc::new(AtomicBool::new(false)))
             .with_context(|| format!("fit `{}`", v.name))?;

@@ -75,8 +75,7 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     let truth = dir.join("truth");
     write_truth_fabric(&truth.join("fabric.toml"), &synth.fabric)?;
     write_truth_driven(&truth.join("driven.csv"), &synth.driven)?;
-    let triangles = scene.grid.triangles();
-    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
+    let (triangles, uvs) = (scene.grid.triangles(), surface_uvs(&scene));
     for (frame, positions) in frames.iter().enumerate() {
         write_obj(
             &mesh_path(&truth, frame as u32),
@@ -117,15 +116,8 @@ fn write_footage(
     seed: u64,
     footage: &Footage,
 ) -> Result<()> {
-    let triangles = scene.grid.triangles();
-    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
-    let mut renderer = TexturedRenderer::new(TexturedParams {
-        texture: DotTextureParams {
-            seed,
-            ..DotTextureParams::default()
-        },
-        ..TexturedParams::default()
-    });
+    let (triangles, uvs) = (scene.grid.triangles(), surface_uvs(scene));
+    let mut renderer = footage_renderer(seed);
     for (camera, masks) in scene.cameras.iter().zip(masks) {
         let mut clip = Vec::new();
         let prints = footage.prints.filter(|_| camera.usage.is_fit());
@@ -151,6 +143,46 @@ fn write_footage(
         }
     }
     Ok(())
+}
+
+/// The fit cameras' prints of the clip `frames` (whose masks are `masks`), as `clothfit synth`
+/// writes them with a pattern seeded by `seed`, held in memory: `prints[camera][frame]`, none
+/// for a validation camera.
+pub(crate) fn prints_in_memory(
+    scene: &Scene,
+    frames: &[Vec<Vec3>],
+    masks: &[Vec<BitMask>],
+    seed: u64,
+) -> Result<Vec<Vec<BitMask>>> {
+    let (triangles, uvs) = (scene.grid.triangles(), surface_uvs(scene));
+    let mut renderer = footage_renderer(seed);
+    let mut prints = Vec::with_capacity(scene.cameras.len());
+    for (camera, masks) in scene.cameras.iter().zip(masks) {
+        let mut camera_prints = Vec::new();
+        for (positions, mask) in frames.iter().zip(masks).filter(|_| camera.usage.is_fit()) {
+            let image = renderer.render(&camera.camera, positions, &uvs, &triangles);
+            let bgr = bgr_from_rgb(image.width(), image.height(), image.as_raw())?;
+            camera_prints.push(extract_print(&bgr, mask, PrintSettings::SATURATION)?);
+        }
+        prints.push(camera_prints);
+    }
+    Ok(prints)
+}
+
+/// The renderer of the colour frames, their dots seeded by `seed`.
+fn footage_renderer(seed: u64) -> TexturedRenderer {
+    TexturedRenderer::new(TexturedParams {
+        texture: DotTextureParams {
+            seed,
+            ..DotTextureParams::default()
+        },
+        ..TexturedParams::default()
+    })
+}
+
+/// Each particle's place on the cloth's (u, v) square, where the print is.
+fn surface_uvs(scene: &Scene) -> Vec<(f64, f64)> {
+    (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect()
 }
 
 /// Writes the default lift-corner scene for a fit only: masks and truth, no colour frames

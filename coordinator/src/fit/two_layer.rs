@@ -323,14 +323,14 @@ async fn fit_async(
         let from = follow.motion(&candidate, &outcome);
         let (outcome, evaluations) = fit_every_frame(runner, whole.clone(), config, from).await?;
         inner_evaluations += evaluations;
-        let followed = follow.errors(&whole, &outcome);
+        let errors = follow.errors(&whole, &outcome);
         let next = config
             .continuation
             .as_ref()
-            .and_then(|c| c.next_stage(stage_frames, &followed));
+            .and_then(|c| c.next_stage(stage_frames, &errors));
         if next.is_some() {
             // The next stage's frames are those `whole` followed.
-            guide = config.guide.then(|| follow.motion(&whole, &outcome));
+            guide = config.guide.then(|| follow.motion_with(&errors, &outcome));
         }
         let whole = outcome;
         best = lowest_whole(best, (fabric, whole));
@@ -557,8 +557,12 @@ impl Follow<'_> {
     /// `outcome`'s driven motion, `trial`'s fit, up to the first frame it lost: a lost motion
     /// is no start.
     fn motion(&self, trial: &Trial, outcome: &TrialOutcome) -> Arc<Guide> {
-        let errors = self.errors(trial, outcome);
-        let followed = followed_frames(&errors, self.lost_error).min(outcome.driven.len());
+        self.motion_with(&self.errors(trial, outcome), outcome)
+    }
+
+    /// [`Follow::motion`] of `outcome`, whose errors without the print are `errors`.
+    fn motion_with(&self, errors: &[f64], outcome: &TrialOutcome) -> Arc<Guide> {
+        let followed = followed_frames(errors, self.lost_error).min(outcome.driven.len());
         Arc::new(outcome.driven[..followed].to_vec())
     }
 }
