@@ -23,7 +23,11 @@ fn the_print_variants_fit_the_printed_scene() {
     ])
     .success();
     let text = std::fs::read_to_string(&csv).unwrap();
-    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
     let names: Vec<&str> = rows.iter().map(|r| r[0]).collect();
     assert_eq!(names, ["default", "print", "print in the search"], "{text}");
     // Scored with the print, the fits over every frame search other motions: the simulations
