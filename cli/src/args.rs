@@ -370,8 +370,8 @@ pub struct FitArgs {
     /// Directory to write the result to (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// In-process workers, one thread each (default: one more than the machine's cores, so
-    /// that no core idles while a worker waits for its next frame step).
+    /// Threads that run the fit's trials (default: one more than the machine's cores, the
+    /// best count measured when they ran through the service).
     #[arg(long, default_value_t = default_fit_threads(), value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: u32,
     #[command(flatten)]
@@ -469,7 +469,8 @@ pub struct JobOptionArgs {
     pub result_smoothness: Vec<f64>,
 }
 
-/// `clothfit fit`'s workers: on 2 cores, three took 10 % less time than two (README, Core use).
+/// `clothfit fit`'s threads: on 2 cores, three workers took 10 % less time than two when the
+/// trials ran through the service (README, Core use).
 fn default_fit_threads() -> u32 {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     u32::try_from(cores + 1).map_or(256, |n| n.min(256))

@@ -169,3 +169,56 @@ fn without_the_cache_revisited_points_are_simulated_again() {
         "without the cache {uncached} simulations, with it {cached}"
     );
 }
+
+/// Ctrl-C (SIGINT) stops a fit cleanly with the best result found so far, written in full.
+#[test]
+fn an_interrupted_fit_writes_the_best_result_found_so_far() {
+    use std::process::{Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    let tmp = tempfile::tempdir().unwrap();
+    let scene = tmp.path().join("scene");
+    synth_masks_only(&scene, 8, 60, &[]).success();
+    let (out, log) = (tmp.path().join("fit"), tmp.path().join("fit.log"));
+    let mut child = Command::new(clothfit_tests::clothfit_bin())
+        .args([
+            "fit",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(["--threads", "2"])
+        .env("RUST_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let text = || std::fs::read_to_string(&log).unwrap_or_default();
+    // Interrupt it a few seconds into the outer search, once candidates have finished.
+    let started = Instant::now();
+    while !text().contains("outer search") {
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "no search:\n{}",
+            text()
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "ended early:\n{}",
+            text()
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    std::thread::sleep(Duration::from_secs(5));
+    let pid = nix::unistd::Pid::from_raw(i32::try_from(child.id()).unwrap());
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGINT).unwrap();
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status}:\n{}", text());
+    assert!(text().contains("cancelled"), "{}", text());
+    // Cut short in the first stage, the best so far is a candidate's fit of its 40 frames.
+    let result = read_result(&out);
+    assert_eq!(result["frames"].as_array().unwrap().len(), 40);
+    assert!(out.join("mesh/000039.obj").exists());
+    assert!(out.join("plots/progress_time.png").exists());
+}

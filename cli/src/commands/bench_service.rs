@@ -58,7 +58,7 @@ pub fn run(args: &BenchServiceArgs) -> Result<()> {
         };
         for &n in &args.workers {
             let (wall, result, stats, rtt) = rt.block_on(async {
-                let cluster = LocalCluster::start_with(n as usize, &options).await?;
+                let cluster = LocalCluster::start(n as usize, &options).await?;
                 let started = Instant::now();
                 let result = fit_on(&cluster.connect_args(), request.clone()).await;
                 let wall = started.elapsed().as_secs_f64();

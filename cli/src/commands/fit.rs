@@ -1,31 +1,71 @@
 //! `clothfit fit`: the two-layer fit on this machine, written as a result directory.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clothfit_cloth::io::{read_obj, read_truth_driven, read_truth_fabric};
-use clothfit_cloth::scene::{CameraUse, RunResult, SceneData};
-use clothfit_coordinator::fit::FitOutcome;
+use clothfit_cloth::scene::{CameraUse, InitialPose, RunResult, SceneData};
+use clothfit_coordinator::apps::Progress;
+use clothfit_coordinator::fit::{fit_local, FitConfig, FitOutcome};
+use clothfit_coordinator::service::{check_options, fit_config};
 use tracing::{info, warn};
 
 use crate::accuracy::{driven_errors, mean, percent_error, vertex_error};
 use crate::args::FitArgs;
-use crate::commands::service::{fit_on, job_request, runtime, write_result, LocalCluster};
+use crate::commands::service::{candidates_bar, job_options, runtime};
 use crate::output::mesh_path;
 use crate::plots::{error_per_frame, line_plot, Series};
 use crate::run_writer::{print_summary, write_run, RunFrames};
+use crate::scene_input;
 
-/// Fits the scene with an embedded coordinator and `--threads` in-process workers: the same
-/// code path as a distributed fit, over loopback.
+/// Fits the scene on `--threads` threads of this process: the coordinator's two-layer fit with
+/// its trials on a local thread pool. A distributed fit runs the same trials to the same
+/// result; here they skip the service's round trips, which cost a tenth of the time when each
+/// is a frame step of a few milliseconds.
 pub fn run(args: &FitArgs) -> Result<()> {
-    let request = job_request(&args.scene, "fit", &args.job)?;
-    let result = runtime()?.block_on(async {
-        let cluster = LocalCluster::start(args.threads as usize).await?;
-        let result = fit_on(&cluster.connect_args(), request).await;
-        cluster.shutdown().await;
-        result
-    })?;
-    write_result(&args.out, Some(&args.scene), &result, args.threads)
+    let mut data = scene_input::load(&args.scene)?;
+    if args.job.estimate_pose {
+        data.scene.initial = InitialPose::Estimate;
+    }
+    let options = job_options(&args.job);
+    check_options(&options, data.scene.frames)
+        .map_err(|s| anyhow::anyhow!("{}: {}", args.scene.display(), s.message()))?;
+    let config = FitConfig {
+        threads: args.threads as usize,
+        ..fit_config(&options)
+    };
+    let bar = candidates_bar(config.outer.max_evaluations.unwrap_or(0).max(1));
+    let progress = {
+        let bar = bar.clone();
+        move |p: &Progress| {
+            bar.set_position(p.evaluations);
+            bar.set_message(p.best_value.map_or("-".into(), |b| format!("{b:.4}")));
+        }
+    };
+    let cancel = Arc::new(AtomicBool::new(false));
+    let outcome = runtime()?.block_on(async {
+        let fit = tokio::task::spawn_blocking({
+            let (data, cancel) = (data.clone(), Arc::clone(&cancel));
+            move || fit_local(&data, &config, progress, cancel)
+        });
+        tokio::pin!(fit);
+        tokio::select! {
+            outcome = &mut fit => outcome,
+            _ = tokio::signal::ctrl_c() => {
+                warn!("cancelled: writing the best result found so far");
+                cancel.store(true, Ordering::Relaxed);
+                fit.await
+            }
+        }
+    });
+    bar.finish_and_clear();
+    let outcome = outcome.context("the fit stopped abnormally")??;
+    if outcome.cancelled {
+        warn!("the fit was cancelled: this is the best result found until then");
+    }
+    report(&args.out, Some(&args.scene), &data, &outcome, args.threads)
 }
 
 /// Writes a fit's result directory and prints its summary, with the accuracy against the

@@ -177,12 +177,9 @@ pub fn watch(args: &JobArgs) -> Result<()> {
     })
 }
 
-/// Follows a job with a progress bar until it finishes, reconnecting while the coordinator
-/// restarts; returns its final state.
-pub async fn watch_job(connect_args: &ConnectArgs, id: &str) -> Result<pb::Job> {
-    // Unusable security flags fail now rather than as five minutes of reconnecting.
-    connect_args.security.client()?;
-    let bar = ProgressBar::new(1);
+/// A progress bar of a fit's fabric candidates, out of `len`, and its best error.
+pub fn candidates_bar(len: u64) -> ProgressBar {
+    let bar = ProgressBar::new(len);
     bar.set_style(
         ProgressStyle::with_template(
             "{elapsed_precise} [{bar:30}] {pos}/{len} fabric candidates, best {msg}",
@@ -190,6 +187,15 @@ pub async fn watch_job(connect_args: &ConnectArgs, id: &str) -> Result<pb::Job> 
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     bar.enable_steady_tick(Duration::from_millis(500));
+    bar
+}
+
+/// Follows a job with a progress bar until it finishes, reconnecting while the coordinator
+/// restarts; returns its final state.
+pub async fn watch_job(connect_args: &ConnectArgs, id: &str) -> Result<pb::Job> {
+    // Unusable security flags fail now rather than as five minutes of reconnecting.
+    connect_args.security.client()?;
+    let bar = candidates_bar(1);
     let mut outage = Duration::ZERO;
     loop {
         match follow(connect_args, id, &bar).await {
@@ -353,13 +359,8 @@ pub struct LocalCluster {
 }
 
 impl LocalCluster {
-    /// Starts a coordinator and `workers` one-thread workers registered with it.
-    pub async fn start(workers: usize) -> Result<LocalCluster> {
-        Self::start_with(workers, &CoordinatorOptions::default()).await
-    }
-
-    /// As `start`, the coordinator with `options`.
-    pub async fn start_with(workers: usize, options: &CoordinatorOptions) -> Result<LocalCluster> {
+    /// Starts a coordinator with `options` and `workers` one-thread workers registered with it.
+    pub async fn start(workers: usize, options: &CoordinatorOptions) -> Result<LocalCluster> {
         let (stop, stopped) = tokio::sync::watch::channel(false);
         let until_stopped = move || {
             let mut stopped = stopped.clone();

@@ -459,7 +459,8 @@ pub fn state_name(state: i32) -> &'static str {
 /// fit.
 const MAX_LOOKAHEADS: usize = 8;
 
-fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
+/// Rejects options a fit of a scene of `scene_frames` frames cannot run, naming the option.
+pub fn check_options(o: &pb::JobOptions, scene_frames: u32) -> Result<(), Status> {
     if let Some(f) = o.frames {
         if f == 0 || f > scene_frames {
             return Err(Status::invalid_argument(format!(

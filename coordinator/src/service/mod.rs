@@ -13,7 +13,9 @@ pub mod wire;
 pub use dispatch::{
     DispatchConfig, DispatchStats, Dispatcher, WorkerInfo, JOB_HEADER, WORKER_HEADER,
 };
-pub use jobs::{decode_scene, fit_config, fit_outcome, fit_result, is_finished, state_name, Jobs};
+pub use jobs::{
+    check_options, decode_scene, fit_config, fit_outcome, fit_result, is_finished, state_name, Jobs,
+};
 pub use limits::{scene_bytes, Limits};
 pub use metrics::{serve_metrics, DispatchMetrics, Metrics, Outcome};
 pub use server::{CoordinatorOptions, CoordinatorService, StartError};
