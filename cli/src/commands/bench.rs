@@ -361,16 +361,19 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
         false => None,
     };
     for v in selected {
+        let data = match &printed {
+            Some(printed) if v.print => printed,
+            _ => data,
+        };
         let pulled;
-        let data = match (v.pull, &printed) {
-            (Some(pull), _) => {
+        let data = match v.pull {
+            Some(pull) => {
                 let mut d = data.clone();
                 d.scene.silhouette_pull = Some(pull);
                 pulled = d;
                 &pulled
             }
-            (None, Some(printed)) if v.print => printed,
-            (None, _) => data,
+            None => data,
         };
         let outcome = fit_local(data, &v.config, |_| {}, Arc::new(AtomicBool::new(false)))
             .with_context(|| format!("fit `{}`", v.name))?;
