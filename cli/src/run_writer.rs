@@ -30,7 +30,7 @@ pub struct RunFrames<'a> {
 pub fn write_run(out: &Path, data: &SceneData, run: &RunFrames) -> Result<RunResult> {
     let scene = &data.scene;
     let mut scorer = FrameScorer::new(data);
-    let uvs: Vec<_> = (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect();
+    let uvs = scene.grid.uvs();
     let mut frames = Vec::with_capacity(run.positions.len());
     for (frame, positions) in run.positions.iter().enumerate() {
         let frame = frame as u32;

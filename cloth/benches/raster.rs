@@ -117,7 +117,7 @@ fn bench_raster(c: &mut Criterion) {
 fn bench_textured(c: &mut Criterion) {
     let grid = ClothGrid::new(20, 20, 1.0, 1.0);
     let triangles = grid.triangles();
-    let uvs: Vec<_> = (0..grid.len()).map(|i| grid.uv(i)).collect();
+    let uvs = grid.uvs();
     let cam = camera();
     let positions = folded_cloth(&grid, 0.0);
     let mut renderer = TexturedRenderer::new(TexturedParams::default());
@@ -156,7 +156,7 @@ fn bench_textured(c: &mut Criterion) {
 fn bench_print(c: &mut Criterion) {
     let grid = ClothGrid::new(20, 20, 1.0, 1.0);
     let triangles = grid.triangles();
-    let uvs: Vec<_> = (0..grid.len()).map(|i| grid.uv(i)).collect();
+    let uvs = grid.uvs();
     let cam = camera();
     let n = PRINT_MAP_SIZE;
     // Dots of about a fifth of the cloth, as the synthetic scenes' print has.

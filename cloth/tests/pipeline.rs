@@ -264,7 +264,7 @@ fn printed(data: &SceneData, frames: &[Vec<Vec3>], weight: f64) -> SceneData {
     let n = PRINT_MAP_SIZE;
     let map = PrintMap::new(BitMask::from_fn(n, n, |a, b| (a / 16 + b / 24) % 3 == 0));
     let grid = &data.scene.grid;
-    let uvs: Vec<_> = (0..grid.len()).map(|i| grid.uv(i)).collect();
+    let uvs = grid.uvs();
     let triangles = grid.triangles();
     let mut renderer = PrintRenderer::new();
     let prints = data

@@ -36,6 +36,8 @@ pub fn run(args: &FitArgs) -> Result<()> {
         threads: args.threads as usize,
         ..fit_config(&options)
     };
+    // Shared with the fit's thread rather than copied: it holds every mask.
+    let data = Arc::new(data);
     let bar = candidates_bar(config.outer.max_evaluations.unwrap_or(0).max(1));
     let progress = {
         let bar = bar.clone();
@@ -47,7 +49,7 @@ pub fn run(args: &FitArgs) -> Result<()> {
     let cancel = Arc::new(AtomicBool::new(false));
     let outcome = runtime()?.block_on(async {
         let fit = tokio::task::spawn_blocking({
-            let (data, cancel) = (data.clone(), Arc::clone(&cancel));
+            let (data, cancel) = (Arc::clone(&data), Arc::clone(&cancel));
             move || fit_local(&data, &config, progress, cancel)
         });
         tokio::pin!(fit);

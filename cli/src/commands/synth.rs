@@ -75,7 +75,7 @@ pub fn run(args: &SynthArgs) -> Result<()> {
     let truth = dir.join("truth");
     write_truth_fabric(&truth.join("fabric.toml"), &synth.fabric)?;
     write_truth_driven(&truth.join("driven.csv"), &synth.driven)?;
-    let (triangles, uvs) = (scene.grid.triangles(), surface_uvs(&scene));
+    let (triangles, uvs) = (scene.grid.triangles(), scene.grid.uvs());
     for (frame, positions) in frames.iter().enumerate() {
         write_obj(
             &mesh_path(&truth, frame as u32),
@@ -116,7 +116,7 @@ fn write_footage(
     seed: u64,
     footage: &Footage,
 ) -> Result<()> {
-    let (triangles, uvs) = (scene.grid.triangles(), surface_uvs(scene));
+    let (triangles, uvs) = (scene.grid.triangles(), scene.grid.uvs());
     let mut renderer = footage_renderer(seed);
     for (camera, masks) in scene.cameras.iter().zip(masks) {
         let mut clip = Vec::new();
@@ -154,7 +154,7 @@ pub(crate) fn prints_in_memory(
     masks: &[Vec<BitMask>],
     seed: u64,
 ) -> Result<Vec<Vec<BitMask>>> {
-    let (triangles, uvs) = (scene.grid.triangles(), surface_uvs(scene));
+    let (triangles, uvs) = (scene.grid.triangles(), scene.grid.uvs());
     let mut renderer = footage_renderer(seed);
     let mut prints = Vec::with_capacity(scene.cameras.len());
     for (camera, masks) in scene.cameras.iter().zip(masks) {
@@ -178,11 +178,6 @@ fn footage_renderer(seed: u64) -> TexturedRenderer {
         },
         ..TexturedParams::default()
     })
-}
-
-/// Each particle's place on the cloth's (u, v) square, where the print is.
-fn surface_uvs(scene: &Scene) -> Vec<(f64, f64)> {
-    (0..scene.grid.len()).map(|i| scene.grid.uv(i)).collect()
 }
 
 /// Writes the default lift-corner scene for a fit only: masks and truth, no colour frames

@@ -88,6 +88,11 @@ impl ClothGrid {
         )
     }
 
+    /// Every particle's [`uv`](Self::uv), in index order: the texture coordinates of the mesh.
+    pub fn uvs(&self) -> Vec<(Real, Real)> {
+        (0..self.len()).map(|i| self.uv(i)).collect()
+    }
+
     /// Particle positions of the flat cloth in `pose`.
     pub fn flat_positions(&self, pose: &Pose) -> Vec<Vec3> {
         let origin = Vec3::from(pose.origin);

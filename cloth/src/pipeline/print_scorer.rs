@@ -93,7 +93,7 @@ impl PrintScorer {
             grid: grid.clone(),
             pose: *pose,
             map: None,
-            uvs: (0..grid.len()).map(|i| grid.uv(i)).collect(),
+            uvs: grid.uvs(),
             triangles,
             renderer: PrintRenderer::new(),
         })

@@ -152,7 +152,7 @@ mod tests {
         };
         Flat {
             positions: grid.flat_positions(&pose),
-            uvs: (0..grid.len()).map(|i| grid.uv(i)).collect(),
+            uvs: grid.uvs(),
             triangles: grid.triangles(),
             pose,
             side,

@@ -57,7 +57,7 @@ impl Default for TexturedParams {
 /// let cam = Camera::look_at(k, [0.0; 5], &eye, &Vec3::new(0.5, 0.0, 0.5), &Vec3::y(), 320, 240)?;
 /// let grid = ClothGrid::new(10, 10, 1.0, 1.0);
 /// let positions = grid.flat_positions(&Pose::default());
-/// let uvs: Vec<_> = (0..grid.len()).map(|i| grid.uv(i)).collect();
+/// let uvs = grid.uvs();
 ///
 /// let mut renderer = TexturedRenderer::new(TexturedParams::default());
 /// let image = renderer.render(&cam, &positions, &uvs, &grid.triangles());
@@ -256,7 +256,7 @@ mod tests {
             p.y += 0.04 * libm::sin(6.0 * v + phase).abs();
         }
         Mesh {
-            uvs: (0..grid.len()).map(|i| grid.uv(i)).collect(),
+            uvs: grid.uvs(),
             triangles: grid.triangles(),
             positions,
         }
@@ -370,7 +370,7 @@ mod tests {
             })
             .collect();
         Mesh {
-            uvs: (0..grid.len()).map(|i| grid.uv(i)).collect(),
+            uvs: grid.uvs(),
             triangles: grid.triangles(),
             positions,
         }

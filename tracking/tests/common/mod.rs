@@ -26,7 +26,7 @@ pub fn lift_corner_clip(resolution: usize, frames: u32) -> Clip {
     };
     let (data, positions) = synth.render(&pose).unwrap();
     let grid = &data.scene.grid;
-    let uvs = (0..grid.len()).map(|i| grid.uv(i)).collect();
+    let uvs = grid.uvs();
     let triangles = grid.triangles();
     Clip {
         data,
