@@ -1,5 +1,5 @@
 //! Cost of simulating 1 s (25 frames at 25 fps, default `SimParams`: 4 substeps, CG tolerance
-//! 1e-5) of the lift-corner scene — the second of its four seconds, where the corner rises
+//! 3e-4) of the lift-corner scene — the second of its four seconds, where the corner rises
 //! fastest and the cloth leaves the ground — for grids of 10×10 to 80×80 particles. Prints the
 //! solver's work counters once per grid, outside timing.
 //!

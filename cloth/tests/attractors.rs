@@ -45,12 +45,13 @@ fn reference_run(n: usize, jerk: bool, mut before_frame: impl FnMut(&mut Simulat
 /// Fingerprints of `reference_run` without attractors, for (grid side, jerk). They were
 /// taken again when ground friction moved into the solve, those of the multigrid sides (12
 /// and up) when its coarse levels took the friction, and all when the friction's tangential
-/// speed became a square root instead of the C library's `hypot`; until then they were those
-/// of the simulator before attractors were added (commit 15b69ce).
+/// speed became a square root instead of the C library's `hypot` and when the default CG
+/// tolerance became 3e-4; until then they were those of the simulator before attractors were
+/// added (commit 15b69ce).
 const BEFORE_ATTRACTORS: [(usize, bool, u64); 3] = [
-    (9, false, 0xc841_6c44_a976_2c86),
-    (20, false, 0x2dab_def6_1a5b_3fe8),
-    (12, true, 0xef5d_ecea_f03f_4c6f),
+    (9, false, 0x85ae_24bf_8b2d_3150),
+    (20, false, 0x5b5e_a745_b9be_b8eb),
+    (12, true, 0x993f_9d2a_88d3_0e2f),
 ];
 
 #[test]

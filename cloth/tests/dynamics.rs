@@ -270,12 +270,16 @@ fn a_frame_depends_only_on_its_start_state() {
     assert_eq!(a.state(), b.state());
 }
 
+/// A step that fails its checks is split. Here the failure is a solve that stops at the
+/// iteration cap: at the CG tolerance 1e-5 one of this lift's one-step frames does (at the
+/// default 3e-4 every one converges and none is split).
 #[test]
 fn adaptive_substeps_agree_with_fine_fixed_steps() {
     let run = |substeps| {
         let grid = ClothGrid::new(10, 10, 1.0, 1.0);
         let params = SimParams {
             substeps,
+            cg_tolerance: 1e-5,
             ..SimParams::default()
         };
         let mut s = Simulator::new(&grid, &Fabric::default(), &params, GRAVITY, &[0]);

@@ -191,14 +191,14 @@ fn fold(n: usize, self_collision: Option<SelfCollisionParams>) -> FoldReport {
 
 /// Fingerprints of runs with self-collision off: the fold at 12×12 and 20×20. They were
 /// taken again when ground friction moved into the solve, when the multigrid's coarse levels
-/// took the friction, and when the friction's tangential speed became a square root instead
-/// of the C library's `hypot`; until then they were those of the simulator before
-/// self-collision existed (commit 2691d87).
+/// took the friction, when the friction's tangential speed became a square root instead of
+/// the C library's `hypot`, and when the default CG tolerance became 3e-4; until then they
+/// were those of the simulator before self-collision existed (commit 2691d87).
 const BEFORE_SELF_COLLISION: [(usize, u64); 2] =
-    [(12, 0x383d_0b96_a261_3819), (20, 0xbd02_06b7_67d0_f5c1)];
+    [(12, 0x7627_a9ea_82d7_32d6), (20, 0x2678_186a_f2c3_f6a2)];
 
 /// The same for the positions after all 100 frames of the lift-corner preset.
-const LIFT_CORNER_BEFORE: u64 = 0x32e1_2d5a_256a_ad4c;
+const LIFT_CORNER_BEFORE: u64 = 0xfde3_6479_19d9_3221;
 
 #[test]
 fn self_collision_off_is_bit_identical_to_before() {

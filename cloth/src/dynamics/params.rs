@@ -17,7 +17,9 @@ pub struct SimParams {
     pub substeps: Substeps,
     /// Relative residual at which the conjugate-gradient solve stops, measured in the Jacobi
     /// norm `rᵀ D⁻¹ r` (D the system's diagonal) whatever preconditions the solve. Default
-    /// 1e-5; larger is faster and less accurate.
+    /// 3e-4, where the solver's error moves the cloth less than a millimetre of noise on a
+    /// driven point does (README, "The linear solver's tolerance"); larger is faster and less
+    /// accurate.
     pub cg_tolerance: Real,
     /// Cap on conjugate-gradient iterations per solve. Default 200.
     pub cg_max_iterations: u32,
@@ -58,7 +60,7 @@ impl Default for SimParams {
     fn default() -> Self {
         SimParams {
             substeps: Substeps::Fixed(4),
-            cg_tolerance: 1e-5,
+            cg_tolerance: 3e-4,
             cg_max_iterations: 200,
             max_strain: 4.0,
             self_collision: None,
