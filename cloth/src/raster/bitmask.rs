@@ -50,6 +50,12 @@ impl BitMask {
         self.words_per_row
     }
 
+    /// Every row's words, row after row.
+    #[inline]
+    pub fn words(&self) -> &[u64] {
+        &self.words
+    }
+
     /// One row's words.
     #[inline]
     pub fn row(&self, y: u32) -> &[u64] {

@@ -59,10 +59,23 @@ impl PrintMap {
     #[inline]
     pub fn get(&self, u: Real, v: Real) -> bool {
         let n = self.texels.width();
-        // `as` truncates towards zero and saturates (NaN to 0); the clamp does the rest.
-        let texel = |t: Real| ((t * Real::from(n)) as i64).clamp(0, i64::from(n) - 1) as u32;
-        self.texels.get(texel(u), texel(v))
+        let (x, y) = (texel(u, n) as usize, texel(v, n) as usize);
+        let words = self.texels.words();
+        words
+            .get(y * self.texels.words_per_row() + x / 64)
+            .is_some_and(|w| w >> (x % 64) & 1 == 1)
     }
+}
+
+/// The texel of `t` along a side of `n`: `t · n` truncated towards zero and clamped to
+/// `0..n`, NaN to 0. Clamped before the conversion, the value needs none of the saturating
+/// conversion's checks, which ran on every pixel of every trial's print.
+#[inline]
+fn texel(t: Real, n: u32) -> u32 {
+    // `max` gives 0 for NaN.
+    (t * Real::from(n))
+        .max(0.0)
+        .min(Real::from(n.saturating_sub(1))) as u32
 }
 
 /// Renders where a mesh shows its print: the pixels whose nearest surface is print in a
@@ -104,16 +117,12 @@ impl PrintRenderer {
         } else {
             self.print.clear_box(&last);
         }
-        let (width, height) = (camera.width(), camera.height());
         for tri in triangles {
             let Some(corners) = self.surface.corners(positions, uvs, tri) else {
                 continue;
             };
-            let print = &mut self.print;
             self.surface
-                .fill_stepped(&corners, width, height, |x, y, u, v| {
-                    print.set(x, y, map.get(u, v));
-                });
+                .fill_stepped(&corners, &mut self.print, |u, v| map.get(u, v));
         }
         (&self.print, self.surface.bbox)
     }
@@ -198,6 +207,31 @@ mod tests {
             "{} of {printed} print pixels differ",
             score.xor
         );
+    }
+
+    /// `texel` picks the texel a saturating conversion then a clamp would, everywhere.
+    #[test]
+    fn texels_truncate_and_clamp_as_a_saturating_conversion_would() {
+        let n = PRINT_MAP_SIZE;
+        let saturating = |t: Real| ((t * Real::from(n)) as i64).clamp(0, i64::from(n) - 1) as u32;
+        let special = [
+            Real::NAN,
+            Real::INFINITY,
+            Real::NEG_INFINITY,
+            -0.0,
+            0.0,
+            1.0,
+            1.0 - Real::EPSILON,
+            255.999 / 256.0,
+            -0.5 / 256.0,
+            -1.0 / 256.0,
+            1e300,
+            -1e300,
+        ];
+        let sweep = (-4000..4000).map(|k| Real::from(k) * 0.000_61);
+        for t in special.into_iter().chain(sweep) {
+            assert_eq!(texel(t, n), saturating(t), "t = {t}");
+        }
     }
 
     #[test]

@@ -139,18 +139,20 @@ impl SurfaceRaster {
         self.bbox = self.bbox.union(&box_);
     }
 
-    /// [`fill`](Self::fill) with 1/z, u/z and v/z stepped along each row instead of evaluated
-    /// from barycentrics at every pixel: the same perspective-correct coordinates up to
-    /// rounding, in a fraction of the time, for renderers that run on every trial (the print).
-    /// `fill` stays as it is for the colour frames, which are written to disk. Calls
-    /// `pixel(x, y, u, v)`.
+    /// [`fill`](Self::fill) for a mask: sets each pixel of `mask` where the triangle is the
+    /// nearest surface so far to `bit(u, v)`, with 1/z, u/z and v/z stepped along each row
+    /// instead of evaluated from barycentrics at every pixel (the same perspective-correct
+    /// coordinates up to rounding, in a fraction of the time), for renderers that run on every
+    /// trial (the print). A row's bits are gathered in a register and written a word at a
+    /// time: set one by one, each pixel's read and write of the word waited for the last's.
+    /// `fill` stays as it is for the colour frames, which are written to disk.
     pub(super) fn fill_stepped(
         &mut self,
         corners: &[Corner; 3],
-        width: u32,
-        height: u32,
-        mut pixel: impl FnMut(u32, u32, Real, Real),
+        mask: &mut BitMask,
+        bit: impl Fn(Real, Real) -> bool,
     ) {
+        let (width, height) = (mask.width(), mask.height());
         let [a, b, c] = corners.map(|k| k.pixel);
         let area2 = edge(&a, &b, &c);
         // Each attribute f = Σ l_k f_k is affine in the pixel: its value at (x, y) and its
@@ -180,18 +182,28 @@ impl SurfaceRaster {
             coverage.set_span(y, x0, x1);
             let l = weights(&Point2::new(x0 as Real + 0.5, y as Real + 0.5));
             let (mut w, mut uw, mut vw) = (along(l, 0), along(l, 1), along(l, 2));
-            let row = y as usize * width as usize;
+            let depth = &mut inverse_depth[y as usize * width as usize..][..x1 as usize];
+            let words = mask.row_mut(y);
+            // The word being gathered: which of its bits this span drew, and their values.
+            let (mut word, mut drawn, mut set) = (x0 as usize / 64, 0u64, 0u64);
             for x in x0..x1 {
-                let i = row + x as usize;
+                let (index, shift) = (x as usize / 64, x % 64);
+                if index != word {
+                    words[word] = words[word] & !drawn | set;
+                    (word, drawn, set) = (index, 0, 0);
+                }
                 // A centre a rounding error outside the triangle may step past its depth range;
                 // a non-positive w is no surface.
-                if w > inverse_depth[i] {
-                    inverse_depth[i] = w;
+                let nearest = &mut depth[x as usize];
+                if w > *nearest {
+                    *nearest = w;
                     let z = 1.0 / w;
-                    pixel(x, y, uw * z, vw * z);
+                    drawn |= 1 << shift;
+                    set |= u64::from(bit(uw * z, vw * z)) << shift;
                 }
                 (w, uw, vw) = (w + dx[0], uw + dx[1], vw + dx[2]);
             }
+            words[word] = words[word] & !drawn | set;
         });
         self.bbox = self.bbox.union(&box_);
     }
