@@ -370,8 +370,7 @@ pub struct FitArgs {
     /// Directory to write the result to (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Threads that run the fit's trials (default: one more than the machine's cores, the
-    /// best count measured when they ran through the service).
+    /// Threads that run the fit's trials (default: the machine's cores).
     #[arg(long, default_value_t = default_fit_threads(), value_parser = clap::value_parser!(u32).range(1..=256))]
     pub threads: u32,
     #[command(flatten)]
@@ -469,11 +468,12 @@ pub struct JobOptionArgs {
     pub result_smoothness: Vec<f64>,
 }
 
-/// `clothfit fit`'s threads: on 2 cores, three workers took 10 % less time than two when the
-/// trials ran through the service (README, Core use).
+/// `clothfit fit`'s threads: one per core. Three workers on 2 cores took 10 % less time than
+/// two while the trials ran through the service, whose round trips left cores idle; in process
+/// three threads took 10 % more (README, Core use).
 fn default_fit_threads() -> u32 {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    u32::try_from(cores + 1).map_or(256, |n| n.min(256))
+    u32::try_from(cores).map_or(256, |n| n.min(256))
 }
 
 /// Parses a search resolution: 0 (the scene's grid) or at least 2 particles.
@@ -599,7 +599,7 @@ mod tests {
             (f.threads, f.job.max_evaluations, f.job.frames),
             (default_fit_threads(), None, None)
         );
-        assert!(f.threads >= 2, "one worker more than the cores");
+        assert!(f.threads >= 1, "one per core");
         assert!(!f.job.estimate_pose && !f.job.no_early_abandon && !f.job.no_warm_start);
         let cli = parse(&[
             "fit",
