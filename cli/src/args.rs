@@ -437,6 +437,10 @@ pub struct JobOptionArgs {
     /// what the cache saves).
     #[arg(long)]
     pub no_cache: bool,
+    /// Simulate every frame step a trial asks, even one another trial of the same fabric ran
+    /// (to measure what the memo of steps saves; the result is the same).
+    #[arg(long)]
+    pub no_memo: bool,
     /// Run the fits over every frame side by side, one per look-ahead weight, and after each
     /// frame let one that lost the cloth go on from the best that follows it.
     #[arg(long)]

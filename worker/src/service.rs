@@ -237,7 +237,14 @@ fn fit(
     cancel: &AtomicBool,
     id: u64,
 ) -> pb::CandidateResult {
-    let fit = fit_frames(&scene.data.scene, &scene.observations, trial, inner, cancel);
+    let fit = fit_frames(
+        &scene.data.scene,
+        &scene.observations,
+        trial,
+        inner,
+        None,
+        cancel,
+    );
     wire::candidate_result(id, &TrialOutcome::from(fit))
 }
 

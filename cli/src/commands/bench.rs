@@ -172,6 +172,18 @@ pub fn run_fit(args: &BenchFitArgs) -> Result<()> {
             print: false,
         },
         Variant {
+            name: "no memo",
+            config: FitConfig {
+                inner: InnerConfig {
+                    memo: false,
+                    ..base.inner.clone()
+                },
+                ..base.clone()
+            },
+            pull: None,
+            print: false,
+        },
+        Variant {
             name: "adaptive step",
             config: FitConfig {
                 inner: InnerConfig {

@@ -105,6 +105,7 @@ pub fn job_options(args: &JobOptionArgs) -> pb::JobOptions {
         frame_tolerance: args.frame_tolerance_mm.map(|mm| mm * 1e-3),
         search_frame_tolerance: args.search_frame_tolerance_mm.map(|mm| mm * 1e-3),
         cache: off(args.no_cache),
+        memo: off(args.no_memo),
         rescue: on(args.rescue),
         untracked_search: on(args.untracked_search),
         print_search: on(args.print_search),

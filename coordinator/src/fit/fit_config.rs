@@ -208,6 +208,10 @@ pub struct InnerConfig {
     /// Answer a frame search's trial at a point it tried before from its cache
     /// ([`AppsConfig::cache`]). Default on.
     pub cache: bool,
+    /// Answer a frame step another trial of the same fabric ran from the runner's memo of
+    /// steps ([`super::StepMemo`]): the fit is the same to the bit, with fewer simulations.
+    /// Default on.
+    pub memo: bool,
 }
 
 impl Default for InnerConfig {
@@ -224,6 +228,7 @@ impl Default for InnerConfig {
             smoothness: 0.0,
             lookahead: 0.5,
             cache: true,
+            memo: true,
         }
     }
 }

@@ -16,6 +16,8 @@ pub struct StartState {
     pub state: ClothState,
     /// Its id on the wire, made once by whoever needs it first.
     pub id: OnceLock<String>,
+    /// Its digest in a step memo ([`super::StepMemo`]), made once likewise.
+    pub digest: OnceLock<[u8; 32]>,
 }
 
 impl StartState {
@@ -23,6 +25,7 @@ impl StartState {
         Arc::new(StartState {
             state,
             id: OnceLock::new(),
+            digest: OnceLock::new(),
         })
     }
 }
@@ -52,6 +55,13 @@ pub struct StepValue {
     pub lookahead_error: Option<f64>,
     /// The reached state, when asked for.
     pub reached: Option<ClothState>,
+    /// One-frame simulations run for it: none when a memo knew it ([`super::StepMemo`]).
+    pub simulated: u32,
+}
+
+/// Whether a step whose own frame scored `error` skips its look-ahead under `bound`.
+pub fn skips_lookahead(error: f64, bound: Option<f64>) -> bool {
+    bound.is_some_and(|bound| error >= bound)
 }
 
 /// Runs the steps of one fabric's inner fit. An `Err` is a step that could not be simulated
@@ -74,8 +84,7 @@ pub fn run_step(
         .evaluate(frame, start, targets)
         .map_err(|e| e.to_string())?;
     let reached = keep_state.then(|| evaluator.state().clone());
-    let lost = lookahead_bound.is_some_and(|bound| error >= bound);
-    let lookahead_error = match lookahead.filter(|_| !lost) {
+    let lookahead_error = match lookahead.filter(|_| !skips_lookahead(error, lookahead_bound)) {
         Some(next) => {
             let reached = evaluator.state().clone();
             Some(
@@ -88,6 +97,7 @@ pub fn run_step(
     };
     Ok(StepValue {
         error,
+        simulated: 1 + u32::from(lookahead_error.is_some()),
         lookahead_error,
         reached,
     })

@@ -15,6 +15,7 @@ use crate::apps::{
 };
 
 use super::frame_step::{FrameStep, FrameStepper, LocalSteps, StartState};
+use super::step_memo::{Memoised, StepMemo};
 use super::trial::Trial;
 use super::InnerConfig;
 
@@ -41,23 +42,28 @@ pub struct InnerFit {
 /// frame is a pattern search over the driven positions (3 values per point) started from the
 /// previous frame's state, around the position its motion predicts (or its guide gives). Stops
 /// early once the running total exceeds the trial's `abandon_above`, or when `cancel` is set.
+/// With `memo` (of this scene's steps) and `config.memo`, steps another trial ran are
+/// answered from it.
 pub fn fit_frames(
     scene: &Scene,
     observations: &Arc<Observations>,
     trial: &Trial,
     config: &InnerConfig,
+    memo: Option<&StepMemo>,
     cancel: &AtomicBool,
 ) -> InnerFit {
     let scene = trial.simulated(scene);
     let steps = LocalSteps::from(trial.evaluator(&scene, observations));
-    futures::executor::block_on(fit_frames_with(
-        &steps,
-        &scene,
-        observations,
-        trial,
-        config,
-        cancel,
-    ))
+    let scene = &scene;
+    futures::executor::block_on(async {
+        match memo.filter(|_| config.memo) {
+            Some(memo) => {
+                let steps = Memoised::new(memo, trial, &steps);
+                fit_frames_with(&steps, scene, observations, trial, config, cancel).await
+            }
+            None => fit_frames_with(&steps, scene, observations, trial, config, cancel).await,
+        }
+    })
 }
 
 /// [`fit_frames`] with each frame's trials run by `steps` (made for the trial's pose and
@@ -651,8 +657,8 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
                 Err(reason) => return EvalOutcome::failed(reason),
             };
             let mut silhouettes = value.error;
-            let simulated = 1 + u64::from(value.lookahead_error.is_some());
-            self.simulations.fetch_add(simulated, Ordering::Relaxed);
+            self.simulations
+                .fetch_add(u64::from(value.simulated), Ordering::Relaxed);
             match value.lookahead_error {
                 Some(next_error) => {
                     silhouettes += lookahead * next_error;
@@ -735,9 +741,11 @@ mod tests {
         step: FrameStep,
         error: impl Fn(u32, &[Vec3]) -> f64,
     ) -> std::future::Ready<Result<StepValue, String>> {
+        let lookahead_error = step.lookahead.map(|next| error(step.frame + 1, &next));
         std::future::ready(Ok(StepValue {
             error: error(step.frame, &step.targets),
-            lookahead_error: step.lookahead.map(|next| error(step.frame + 1, &next)),
+            simulated: 1 + u32::from(lookahead_error.is_some()),
+            lookahead_error,
             reached: step.keep_state.then(|| step.start.state.clone()),
         }))
     }

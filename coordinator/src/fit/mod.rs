@@ -6,6 +6,7 @@ mod fit_config;
 mod frame_step;
 mod inner_fit;
 mod pose_estimate;
+mod step_memo;
 mod trial;
 mod two_layer;
 
@@ -13,6 +14,7 @@ pub use fit_config::{Continuation, FitConfig, InnerConfig};
 pub use frame_step::{run_step, FrameStep, FrameStepper, LocalSteps, StartState, StepValue};
 pub use inner_fit::{fit_frames, fit_frames_with, replay, InnerFit};
 pub use pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
+pub use step_memo::{Memoised, StepMemo};
 pub use trial::{simulated_scene, Chains, Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
 pub use two_layer::{fabric_at, fit, fit_local, FitError, FitOutcome};
 

@@ -14,6 +14,7 @@ use clothfit_cloth::scene::Scene;
 use crate::apps::{AppsError, EvalOutcome, WorkerPool};
 
 use super::inner_fit::{fit_frames, InnerFit};
+use super::step_memo::StepMemo;
 use super::InnerConfig;
 
 /// The inner fit of `fabric` from `pose` over the first `frames` frames.
@@ -173,6 +174,8 @@ pub struct LocalTrials {
     scene: Arc<Scene>,
     observations: Arc<Observations>,
     inner: InnerConfig,
+    /// The steps its trials ran, which later trials of the same fabric ask again.
+    memo: Arc<StepMemo>,
     cancel: Arc<AtomicBool>,
 }
 
@@ -191,6 +194,7 @@ impl LocalTrials {
             scene,
             observations,
             inner,
+            memo: Arc::default(),
             cancel,
         })
     }
@@ -207,6 +211,7 @@ impl LocalTrials {
             &self.observations,
             trial,
             &self.inner,
+            Some(&self.memo),
             &self.cancel,
         )
         .into()

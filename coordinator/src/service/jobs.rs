@@ -16,7 +16,7 @@ use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
 use tonic::Status;
 use tracing::{error, info, info_span, warn};
 
-use crate::fit::{fabric_at, fit, FitConfig, FitOutcome};
+use crate::fit::{fabric_at, fit, FitConfig, FitOutcome, StepMemo};
 
 use super::dispatch::Dispatcher;
 use super::limits::{JobSlots, Limits};
@@ -269,6 +269,7 @@ impl Jobs {
                 scene: Arc::new(data.scene.clone()),
                 observations: Arc::new(Observations::new(&data)),
                 inner: config.inner.clone(),
+                memo: StepMemo::default(),
             }),
             driven_points: data.scene.driven.len(),
             cancel: Arc::clone(&cancel),
@@ -575,6 +576,9 @@ pub fn fit_config(o: &pb::JobOptions) -> FitConfig {
     config.search_smoothness = o.search_smoothness;
     if let Some(c) = o.cache {
         (config.outer.cache, config.inner.cache) = (c, c);
+    }
+    if let Some(m) = o.memo {
+        config.inner.memo = m;
     }
     config
 }

@@ -15,8 +15,8 @@ use tokio::sync::Semaphore;
 use tracing::warn;
 
 use crate::fit::{
-    fit_frames_with, FrameStep, FrameStepper, InnerConfig, StepValue, Trial, TrialOutcome,
-    TrialRunner,
+    fit_frames_with, FrameStep, FrameStepper, InnerConfig, Memoised, StepMemo, StepValue, Trial,
+    TrialOutcome, TrialRunner,
 };
 
 use super::dispatch::Dispatcher;
@@ -50,6 +50,8 @@ pub struct FrameSteps {
     pub scene: Arc<Scene>,
     pub observations: Arc<Observations>,
     pub inner: InnerConfig,
+    /// The steps the job's trials ran, which later trials of the same fabric ask again.
+    pub memo: StepMemo,
 }
 
 impl RemoteTrials {
@@ -84,15 +86,13 @@ impl RemoteTrials {
             particles: scene.grid.len(),
             lost: AtomicBool::new(false),
         };
-        let fit = fit_frames_with(
-            &stepper,
-            &scene,
-            &steps.observations,
-            trial,
-            &steps.inner,
-            &self.cancel,
-        )
-        .await;
+        let (observations, inner) = (&steps.observations, &steps.inner);
+        let fit = if inner.memo {
+            let memoised = Memoised::new(&steps.memo, trial, &stepper);
+            fit_frames_with(&memoised, &scene, observations, trial, inner, &self.cancel).await
+        } else {
+            fit_frames_with(&stepper, &scene, observations, trial, inner, &self.cancel).await
+        };
         (!stepper.lost.load(Ordering::Relaxed))
             .then(|| wire::candidate_result(0, &TrialOutcome::from(fit)))
     }

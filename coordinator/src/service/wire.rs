@@ -50,6 +50,8 @@ pub fn inner_config(s: &pb::InnerSettings) -> Result<InnerConfig, ConversionErro
         smoothness: non_negative(s.smoothness, "smoothness")?,
         lookahead: non_negative(s.lookahead, "lookahead")?,
         cache: s.cache.unwrap_or(true),
+        // The memo is the coordinator's (`FrameSteps::memo`); a worker has none.
+        memo: true,
     })
 }
 
@@ -587,6 +589,7 @@ pub fn step_value(
     };
     Ok(Ok(StepValue {
         error,
+        simulated: 1 + u32::from(lookahead_error.is_some()),
         lookahead_error,
         reached,
     }))
