@@ -54,16 +54,35 @@ pub fn fit_frames(
 ) -> InnerFit {
     let scene = trial.simulated(scene);
     let steps = LocalSteps::from(trial.evaluator(&scene, observations));
-    let scene = &scene;
-    futures::executor::block_on(async {
-        match memo.filter(|_| config.memo) {
-            Some(memo) => {
-                let steps = Memoised::new(memo, trial, &steps);
-                fit_frames_with(&steps, scene, observations, trial, config, cancel).await
-            }
-            None => fit_frames_with(&steps, scene, observations, trial, config, cancel).await,
+    futures::executor::block_on(fit_frames_memoised(
+        &steps,
+        memo,
+        &scene,
+        observations,
+        trial,
+        config,
+        cancel,
+    ))
+}
+
+/// [`fit_frames_with`], its steps answered from `memo` where it knows them, when there is one
+/// and `config.memo` is on.
+pub async fn fit_frames_memoised(
+    steps: &impl FrameStepper,
+    memo: Option<&StepMemo>,
+    scene: &Scene,
+    observations: &Arc<Observations>,
+    trial: &Trial,
+    config: &InnerConfig,
+    cancel: &AtomicBool,
+) -> InnerFit {
+    match memo.filter(|_| config.memo) {
+        Some(memo) => {
+            let steps = Memoised::new(memo, trial, steps);
+            fit_frames_with(&steps, scene, observations, trial, config, cancel).await
         }
-    })
+        None => fit_frames_with(steps, scene, observations, trial, config, cancel).await,
+    }
 }
 
 /// [`fit_frames`] with each frame's trials run by `steps` (made for the trial's pose and

@@ -12,9 +12,9 @@ mod two_layer;
 
 pub use fit_config::{Continuation, FitConfig, InnerConfig};
 pub use frame_step::{run_step, FrameStep, FrameStepper, LocalSteps, StartState, StepValue};
-pub use inner_fit::{fit_frames, fit_frames_with, replay, InnerFit};
+pub use inner_fit::{fit_frames, fit_frames_memoised, fit_frames_with, replay, InnerFit};
 pub use pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
-pub use step_memo::{Memoised, StepMemo};
+pub use step_memo::StepMemo;
 pub use trial::{simulated_scene, Chains, Guide, LocalTrials, Trial, TrialOutcome, TrialRunner};
 pub use two_layer::{fabric_at, fit, fit_local, FitError, FitOutcome};
 

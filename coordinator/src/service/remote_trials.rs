@@ -15,7 +15,7 @@ use tokio::sync::Semaphore;
 use tracing::warn;
 
 use crate::fit::{
-    fit_frames_with, FrameStep, FrameStepper, InnerConfig, Memoised, StepMemo, StepValue, Trial,
+    fit_frames_memoised, FrameStep, FrameStepper, InnerConfig, StepMemo, StepValue, Trial,
     TrialOutcome, TrialRunner,
 };
 
@@ -86,13 +86,16 @@ impl RemoteTrials {
             particles: scene.grid.len(),
             lost: AtomicBool::new(false),
         };
-        let (observations, inner) = (&steps.observations, &steps.inner);
-        let fit = if inner.memo {
-            let memoised = Memoised::new(&steps.memo, trial, &stepper);
-            fit_frames_with(&memoised, &scene, observations, trial, inner, &self.cancel).await
-        } else {
-            fit_frames_with(&stepper, &scene, observations, trial, inner, &self.cancel).await
-        };
+        let fit = fit_frames_memoised(
+            &stepper,
+            Some(&steps.memo),
+            &scene,
+            &steps.observations,
+            trial,
+            &steps.inner,
+            &self.cancel,
+        )
+        .await;
         (!stepper.lost.load(Ordering::Relaxed))
             .then(|| wire::candidate_result(0, &TrialOutcome::from(fit)))
     }
