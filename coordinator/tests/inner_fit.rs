@@ -46,6 +46,7 @@ fn the_inner_fit_tracks_the_corner_with_the_true_fabric() {
         &observations,
         &Trial::new(synth.fabric, Pose::default(), FRAMES),
         &inner_config(),
+        None,
         &AtomicBool::new(false),
     );
     let errors: Vec<f64> = fit
@@ -148,6 +149,7 @@ fn replaying_the_driven_motion_gives_the_fit_positions_bit_for_bit() {
         &observations,
         &Trial::new(fabric, Pose::default(), params.frames),
         &InnerConfig::default(),
+        None,
         &AtomicBool::new(false),
     );
     assert_eq!(fit.positions.len(), params.frames as usize);

@@ -43,6 +43,7 @@ fn options() -> pb::JobOptions {
         frame_tolerance: None,
         search_frame_tolerance: None,
         cache: None,
+        memo: None,
         rescue: None,
         untracked_search: None,
         print_search: None,
