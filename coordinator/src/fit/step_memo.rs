@@ -13,6 +13,7 @@ use std::collections::HashMap;
 use std::future::Future;
 use std::sync::Mutex;
 
+use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
 use sha2::{Digest, Sha256};
 
@@ -148,10 +149,16 @@ fn lookahead_key(own: &Key, at: &[Vec3]) -> Key {
 /// Every number of the state, once per state: the frame searches' trials share it.
 fn start_digest(start: &StartState) -> &Key {
     start.digest.get_or_init(|| {
-        let s = &start.state;
+        // Named field by field, so that a field added to the state must be added here.
+        let ClothState {
+            time,
+            positions,
+            velocities,
+            acceleration,
+        } = &start.state;
         let mut hash = Sha256::new();
-        hash.update(s.time.to_bits().to_le_bytes());
-        for points in [&s.positions, &s.velocities, &s.acceleration] {
+        hash.update(time.to_bits().to_le_bytes());
+        for points in [positions, velocities, acceleration] {
             add_points(&mut hash, points);
         }
         hash.finalize().into()
@@ -172,7 +179,6 @@ mod tests {
     use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
     use std::sync::Arc;
 
-    use clothfit_cloth::dynamics::ClothState;
     use clothfit_cloth::model::{Fabric, Pose};
     use clothfit_cloth::pipeline::Observations;
 
