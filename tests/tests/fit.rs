@@ -152,7 +152,9 @@ fn a_coarser_frame_tolerance_runs_fewer_simulations() {
 /// the scene having no free fabric parameter): a coarser one stops them sooner.
 #[test]
 fn a_coarser_search_frame_tolerance_runs_fewer_simulations() {
-    let pose = ["--estimate-pose"];
+    // Without the memo, through which the pose trials at the fit's own tolerance share steps
+    // with the fit over every frame.
+    let pose = ["--estimate-pose", "--no-memo"];
     let (fine, coarse) = simulations(
         &pose,
         &[&pose[..], &["--search-frame-tolerance-mm", "8"]].concat(),

@@ -210,7 +210,7 @@ pub struct InnerConfig {
     pub cache: bool,
     /// Answer a frame step another trial of the same fabric ran from the runner's memo of
     /// steps ([`super::StepMemo`]): the fit is the same to the bit, with fewer simulations.
-    /// Default on.
+    /// Only with `cache` on. Default on.
     pub memo: bool,
 }
 

@@ -66,7 +66,8 @@ pub fn fit_frames(
 }
 
 /// [`fit_frames_with`], its steps answered from `memo` where it knows them, when there is one
-/// and `config.memo` is on.
+/// and `config.memo` and `config.cache` are on (without the cache nothing is answered from
+/// memory, so that it measures what caching saves).
 pub async fn fit_frames_memoised(
     steps: &impl FrameStepper,
     memo: Option<&StepMemo>,
@@ -76,7 +77,7 @@ pub async fn fit_frames_memoised(
     config: &InnerConfig,
     cancel: &AtomicBool,
 ) -> InnerFit {
-    match memo.filter(|_| config.memo) {
+    match memo.filter(|_| config.memo && config.cache) {
         Some(memo) => {
             let steps = Memoised::new(memo, trial, steps);
             fit_frames_with(&steps, scene, observations, trial, config, cancel).await
