@@ -59,6 +59,19 @@ pub struct StepValue {
     pub simulated: u32,
 }
 
+impl StepValue {
+    /// The value of a step that was simulated: its own frame and, when scored, its
+    /// look-ahead's.
+    pub fn ran(error: f64, lookahead_error: Option<f64>, reached: Option<ClothState>) -> Self {
+        StepValue {
+            error,
+            simulated: 1 + u32::from(lookahead_error.is_some()),
+            lookahead_error,
+            reached,
+        }
+    }
+}
+
 /// Whether a step whose own frame scored `error` skips its look-ahead under `bound`.
 pub fn skips_lookahead(error: f64, bound: Option<f64>) -> bool {
     bound.is_some_and(|bound| error >= bound)
@@ -95,12 +108,7 @@ pub fn run_step(
         }
         None => None,
     };
-    Ok(StepValue {
-        error,
-        simulated: 1 + u32::from(lookahead_error.is_some()),
-        lookahead_error,
-        reached,
-    })
+    Ok(StepValue::ran(error, lookahead_error, reached))
 }
 
 /// Runs steps on the calling thread, one at a time.

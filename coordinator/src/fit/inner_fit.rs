@@ -761,13 +761,11 @@ mod tests {
         step: FrameStep,
         error: impl Fn(u32, &[Vec3]) -> f64,
     ) -> std::future::Ready<Result<StepValue, String>> {
-        let lookahead_error = step.lookahead.map(|next| error(step.frame + 1, &next));
-        std::future::ready(Ok(StepValue {
-            error: error(step.frame, &step.targets),
-            simulated: 1 + u32::from(lookahead_error.is_some()),
-            lookahead_error,
-            reached: step.keep_state.then(|| step.start.state.clone()),
-        }))
+        std::future::ready(Ok(StepValue::ran(
+            error(step.frame, &step.targets),
+            step.lookahead.map(|next| error(step.frame + 1, &next)),
+            step.keep_state.then(|| step.start.state.clone()),
+        )))
     }
 
     impl FrameStepper for FadingView {

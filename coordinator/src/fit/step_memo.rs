@@ -196,12 +196,11 @@ mod tests {
                 .lookahead
                 .filter(|_| !skips_lookahead(step.targets[0].x, step.lookahead_bound))
                 .map(|at| at[0].x);
-            std::future::ready(Ok(StepValue {
-                error: step.targets[0].x,
-                simulated: 1 + u32::from(lookahead_error.is_some()),
+            std::future::ready(Ok(StepValue::ran(
+                step.targets[0].x,
                 lookahead_error,
-                reached: step.keep_state.then(|| step.start.state.clone()),
-            }))
+                step.keep_state.then(|| step.start.state.clone()),
+            )))
         }
     }
 

@@ -587,12 +587,7 @@ pub fn step_value(
     } else {
         None
     };
-    Ok(Ok(StepValue {
-        error,
-        simulated: 1 + u32::from(lookahead_error.is_some()),
-        lookahead_error,
-        reached,
-    }))
+    Ok(Ok(StepValue::ran(error, lookahead_error, reached)))
 }
 
 pub fn vec3s(points: &[Vec3]) -> Vec<pb::Vec3> {
