@@ -121,6 +121,33 @@ impl WorkerPool {
     }
 }
 
+impl WorkerPool {
+    /// Runs `work` on a pool thread (or, awaited on one, where it is awaited); the future
+    /// gives its value, or why there is none: it panicked, or the pool shut down first.
+    pub(crate) fn run<T: Send + 'static>(
+        &self,
+        work: impl FnOnce() -> T + Send + 'static,
+    ) -> impl Future<Output = Result<T, String>> + Send {
+        // The pool's jobs return evaluation outcomes; the value travels beside it.
+        let slot = Arc::new(Mutex::new(None));
+        let job = {
+            let slot = Arc::clone(&slot);
+            self.submit(Box::new(move || {
+                *lock(&slot) = Some(work());
+                EvalOutcome::Value(0.0)
+            }))
+        };
+        async move {
+            let done = job.await;
+            match (done, lock(&slot).take()) {
+                (EvalOutcome::Value(_), Some(value)) => Ok(value),
+                (EvalOutcome::Failed { reason }, _) => Err(reason),
+                (EvalOutcome::Value(_), None) => Err("the work did not run".to_string()),
+            }
+        }
+    }
+}
+
 impl Shared {
     fn shut_down(&self) {
         lock(&self.queue).shutdown = true;
@@ -219,6 +246,14 @@ mod tests {
     use super::*;
     use futures::executor::block_on;
     use futures::future::join_all;
+
+    #[test]
+    fn run_gives_the_works_value_or_why_it_has_none() {
+        let pool = WorkerPool::new(2).expect("pool starts");
+        assert_eq!(block_on(pool.run(|| "done".to_string())), Ok("done".into()));
+        let panicked = block_on(pool.run(|| -> u32 { panic!("boom") }));
+        assert!(panicked.is_err_and(|reason| reason.contains("boom")));
+    }
 
     #[test]
     fn runs_jobs_on_all_threads_and_survives_panics() {

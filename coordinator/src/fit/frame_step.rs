@@ -2,13 +2,17 @@
 //! evaluation, run here on the calling thread or sent to a remote worker.
 
 use std::future::Future;
+use std::pin::Pin;
 use std::sync::{Arc, Mutex, OnceLock};
+use std::task::{Context, Poll};
 
 use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::pipeline::{FrameEvaluator, Observations};
 use clothfit_cloth::scene::Scene;
+
+use crate::apps::WorkerPool;
 
 /// A state an inner fit steps from: the cloth at the end of one frame.
 #[derive(Debug)]
@@ -154,5 +158,224 @@ impl FrameStepper for LocalSteps {
             step.lookahead_bound,
             step.keep_state,
         ))
+    }
+}
+
+/// Runs a trial's steps as jobs of a pool that may also run whole trials, so that a wave's
+/// steps share the pool's free threads: when fewer trials run than there are threads (a lone
+/// pilot fit, the last candidate of an outer wave) their steps still use every core. A pool
+/// thread waiting on a step still queued runs it itself, so steps never wait for trials.
+pub struct PooledSteps<E = FrameEvaluator> {
+    pool: WorkerPool,
+    evaluators: Arc<Evaluators<E>>,
+}
+
+/// What runs a step: a trial's frame evaluator (or, in tests, a stand-in).
+pub trait StepEvaluator: Send + 'static {
+    fn run(&mut self, step: &FrameStep) -> Result<StepValue, String>;
+}
+
+impl StepEvaluator for FrameEvaluator {
+    fn run(&mut self, step: &FrameStep) -> Result<StepValue, String> {
+        run_step(
+            self,
+            step.frame,
+            &step.start.state,
+            &step.targets,
+            step.lookahead.as_deref(),
+            step.lookahead_bound,
+            step.keep_state,
+        )
+    }
+}
+
+/// A trial's evaluators not in use, and how to make another: one per step running at once.
+struct Evaluators<E> {
+    idle: Mutex<Vec<E>>,
+    make: Box<dyn Fn() -> E + Send + Sync>,
+}
+
+impl<E> Evaluators<E> {
+    fn take(&self) -> E {
+        let idle = self.idle.lock().unwrap_or_else(|p| p.into_inner()).pop();
+        idle.unwrap_or_else(|| (self.make)())
+    }
+
+    /// A step restores the evaluator's whole state, so any idle one serves the next step.
+    fn put(&self, evaluator: E) {
+        let mut idle = self.idle.lock().unwrap_or_else(|p| p.into_inner());
+        idle.push(evaluator);
+    }
+}
+
+impl<E: StepEvaluator> PooledSteps<E> {
+    /// Steps on `pool`'s threads with evaluators `make` gives (for the steps' scene, fabric
+    /// and pose: every one must score a step alike).
+    pub fn new(pool: WorkerPool, make: impl Fn() -> E + Send + Sync + 'static) -> Self {
+        PooledSteps {
+            pool,
+            evaluators: Arc::new(Evaluators {
+                idle: Mutex::new(Vec::new()),
+                make: Box::new(make),
+            }),
+        }
+    }
+}
+
+impl<E: StepEvaluator> FrameStepper for PooledSteps<E> {
+    fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
+        let evaluators = Arc::clone(&self.evaluators);
+        // Queued now, when the search asks: the wave's other steps are asked before any is
+        // awaited, so a free thread can take this one meanwhile.
+        let job = self.pool.run(move || {
+            let mut evaluator = evaluators.take();
+            let value = evaluator.run(&step);
+            evaluators.put(evaluator);
+            value
+        });
+        async move {
+            // Awaited on a pool thread, a job nobody has taken runs there at once: first let
+            // the wave's other steps be queued (the search asks each when it first polls it).
+            YieldOnce(false).await;
+            job.await?
+        }
+    }
+}
+
+/// Pending once, woken at once: the caller's sibling futures get polled before this one goes on.
+struct YieldOnce(bool);
+
+impl Future for YieldOnce {
+    type Output = ();
+
+    fn poll(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<()> {
+        if self.0 {
+            return Poll::Ready(());
+        }
+        self.0 = true;
+        cx.waker().wake_by_ref();
+        Poll::Pending
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Condvar;
+    use std::time::Duration;
+
+    use super::super::{fit_frames_with, InnerConfig, Trial};
+    use super::*;
+
+    /// What the steps of one fit did.
+    #[derive(Default)]
+    struct Record {
+        counts: Mutex<Counts>,
+        changed: Condvar,
+    }
+
+    #[derive(Default)]
+    struct Counts {
+        /// Steps asked of the stepper, and started.
+        asked: u32,
+        started: u32,
+        /// The most steps asked and not yet started when one started.
+        most_queued: u32,
+        running: u32,
+        /// Whether two steps ever ran at once, and how many waited for that.
+        overlapped: bool,
+        waited: u32,
+    }
+
+    /// Counts the steps asked of `.0`.
+    struct Asked<S>(S, Arc<Record>);
+
+    impl<S: FrameStepper> FrameStepper for Asked<S> {
+        fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
+            self.1.counts.lock().unwrap().asked += 1;
+            self.0.step(step)
+        }
+    }
+
+    /// Scores a step by its targets' first coordinate. With `wait`, until two steps have run
+    /// at once the first few each wait a while for another to start beside it.
+    struct Recording {
+        record: Arc<Record>,
+        wait: bool,
+    }
+
+    impl StepEvaluator for Recording {
+        fn run(&mut self, step: &FrameStep) -> Result<StepValue, String> {
+            let record = &self.record;
+            let mut counts = record.counts.lock().unwrap();
+            counts.most_queued = counts.most_queued.max(counts.asked - counts.started);
+            counts.started += 1;
+            counts.running += 1;
+            counts.overlapped |= counts.running > 1;
+            record.changed.notify_all();
+            if self.wait && !counts.overlapped && counts.waited < 3 {
+                counts.waited += 1;
+                let timeout = Duration::from_secs(2);
+                let wait = record
+                    .changed
+                    .wait_timeout_while(counts, timeout, |c| !c.overlapped);
+                counts = wait.unwrap().0;
+            }
+            counts.running -= 1;
+            drop(counts);
+            let lookahead_error = step.lookahead.as_ref().map(|at| at[0].x.abs());
+            // A state kept stays where it started: the fit goes on, from rest.
+            let reached = step.keep_state.then(|| step.start.state.clone());
+            Ok(StepValue::ran(
+                step.targets[0].x.abs(),
+                lookahead_error,
+                reached,
+            ))
+        }
+    }
+
+    /// A four-frame fit run on one of the threads of a pool of `threads`, with no other work.
+    fn fit_on_pool(threads: usize, wait: bool) -> Arc<Record> {
+        let frames = 4;
+        let data = super::super::small_lift_corner(frames);
+        let observations = Arc::new(Observations::new(&data));
+        let trial = Trial::new(data.scene.fabric, Pose::default(), frames);
+        let pool = WorkerPool::new(threads).unwrap();
+        let record = Arc::new(Record::default());
+        let steps = {
+            let record = Arc::clone(&record);
+            PooledSteps::new(pool.clone(), move || Recording {
+                record: Arc::clone(&record),
+                wait,
+            })
+        };
+        let asked = Asked(steps, Arc::clone(&record));
+        let fit = futures::executor::block_on(pool.run(move || {
+            let (config, cancel) = (InnerConfig::default(), AtomicBool::new(false));
+            let fit = fit_frames_with(&asked, &data.scene, &observations, &trial, &config, &cancel);
+            futures::executor::block_on(fit)
+        }));
+        assert_eq!(fit.map(|f| f.failure), Ok(None));
+        record
+    }
+
+    /// Every step of a wave (two, by default) is asked, and queued, before the first runs, so
+    /// that a free thread can take one.
+    #[test]
+    fn a_waves_steps_are_queued_before_any_runs() {
+        let record = fit_on_pool(1, false);
+        let counts = record.counts.lock().unwrap();
+        assert_eq!(counts.most_queued, 2);
+        assert_eq!(counts.asked, counts.started);
+    }
+
+    /// A fit run on one of a pool's two threads runs its waves' steps on both at once.
+    #[test]
+    fn a_lone_fits_steps_share_the_pools_threads() {
+        let record = fit_on_pool(2, true);
+        assert!(
+            record.counts.lock().unwrap().overlapped,
+            "two steps ran at once"
+        );
     }
 }

@@ -11,7 +11,10 @@ mod trial;
 mod two_layer;
 
 pub use fit_config::{Continuation, FitConfig, InnerConfig};
-pub use frame_step::{run_step, FrameStep, FrameStepper, LocalSteps, StartState, StepValue};
+pub use frame_step::{
+    run_step, FrameStep, FrameStepper, LocalSteps, PooledSteps, StartState, StepEvaluator,
+    StepValue,
+};
 pub use inner_fit::{fit_frames, fit_frames_memoised, fit_frames_with, replay, InnerFit};
 pub use pose_estimate::{estimate_pose, symmetric_poses, PoseEstimate, PoseSearchConfig};
 pub use step_memo::StepMemo;

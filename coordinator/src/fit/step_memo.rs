@@ -15,6 +15,7 @@ use std::sync::Mutex;
 
 use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
+use futures::future::Either;
 use sha2::{Digest, Sha256};
 
 use super::frame_step::{skips_lookahead, FrameStep, FrameStepper, StartState, StepValue};
@@ -114,15 +115,23 @@ impl<S: FrameStepper> FrameStepper for Memoised<'_, S> {
     fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
         let own = step_key(&self.trial, &step);
         let next = step.lookahead.as_deref().map(|at| lookahead_key(&own, at));
-        let known = self.memo.answer(&own, next.as_ref(), &step);
+        // The step is asked of `steps` now, not when awaited, so that steps that queue work
+        // (`PooledSteps`) queue a wave's steps together.
+        let run = match self.memo.answer(&own, next.as_ref(), &step) {
+            Some(value) => Either::Left(value),
+            None => Either::Right(self.steps.step(step)),
+        };
         async move {
-            if let Some(value) = known {
-                return Ok(value);
+            match run {
+                Either::Left(value) => Ok(value),
+                Either::Right(run) => {
+                    // A failed step is not kept: it is rare, and its reason may be the
+                    // look-ahead's.
+                    let value = run.await?;
+                    self.memo.record(own, next, &value);
+                    Ok(value)
+                }
             }
-            // A failed step is not kept: it is rare, and its reason may be the look-ahead's.
-            let value = self.steps.step(step).await?;
-            self.memo.record(own, next, &value);
-            Ok(value)
         }
     }
 }

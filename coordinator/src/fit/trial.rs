@@ -4,16 +4,17 @@
 use std::borrow::Cow;
 use std::future::Future;
 use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::model::{Fabric, Pose};
 use clothfit_cloth::pipeline::{FrameEvaluator, Observations};
 use clothfit_cloth::scene::Scene;
 
-use crate::apps::{AppsError, EvalOutcome, WorkerPool};
+use crate::apps::{AppsError, WorkerPool};
 
-use super::inner_fit::{fit_frames, InnerFit};
+use super::frame_step::PooledSteps;
+use super::inner_fit::{fit_frames_memoised, InnerFit};
 use super::step_memo::StepMemo;
 use super::InnerConfig;
 
@@ -204,41 +205,37 @@ impl LocalTrials {
         self.pool.threads()
     }
 
-    /// Runs a trial on the calling thread.
+    /// Runs a trial from the calling thread, its frame steps on the pool's threads (the
+    /// calling thread's, when it is one of them and no other is free).
     pub fn run_here(&self, trial: &Trial) -> TrialOutcome {
-        fit_frames(
-            &self.scene,
+        let scene = match trial.simulated(&self.scene) {
+            Cow::Borrowed(_) => Arc::clone(&self.scene),
+            Cow::Owned(coarse) => Arc::new(coarse),
+        };
+        let steps = {
+            let (trial, scene) = (trial.clone(), Arc::clone(&scene));
+            let observations = Arc::clone(&self.observations);
+            PooledSteps::new(self.pool.clone(), move || {
+                trial.evaluator(&scene, &observations)
+            })
+        };
+        let fit = fit_frames_memoised(
+            &steps,
+            Some(&self.memo),
+            &scene,
             &self.observations,
             trial,
             &self.inner,
-            Some(&self.memo),
             &self.cancel,
-        )
-        .into()
+        );
+        futures::executor::block_on(fit).into()
     }
 }
 
 impl TrialRunner for LocalTrials {
     fn run(&self, trial: Trial) -> impl Future<Output = TrialOutcome> + Send {
-        // The pool runs closures that return evaluation outcomes; the trial's outcome travels
-        // beside it, and a panic arrives as a failed evaluation.
-        let slot = Arc::new(Mutex::new(None));
-        let job = {
-            let (this, slot) = (self.clone(), Arc::clone(&slot));
-            self.pool.submit(Box::new(move || {
-                let outcome = this.run_here(&trial);
-                *slot.lock().unwrap_or_else(|p| p.into_inner()) = Some(outcome);
-                EvalOutcome::Value(0.0)
-            }))
-        };
-        async move {
-            let done = job.await;
-            let outcome = slot.lock().unwrap_or_else(|p| p.into_inner()).take();
-            match (done, outcome) {
-                (EvalOutcome::Value(_), Some(outcome)) => outcome,
-                (EvalOutcome::Failed { reason }, _) => TrialOutcome::failed(reason),
-                (EvalOutcome::Value(_), None) => TrialOutcome::failed("the trial did not run"),
-            }
-        }
+        let this = self.clone();
+        let outcome = self.pool.run(move || this.run_here(&trial));
+        async move { outcome.await.unwrap_or_else(TrialOutcome::failed) }
     }
 }
