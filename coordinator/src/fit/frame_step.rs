@@ -149,15 +149,7 @@ impl FrameStepper for LocalSteps {
     fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
         // A poisoned lock still holds a valid evaluator: each step restores its whole state.
         let mut evaluator = self.evaluator.lock().unwrap_or_else(|p| p.into_inner());
-        std::future::ready(run_step(
-            &mut evaluator,
-            step.frame,
-            &step.start.state,
-            &step.targets,
-            step.lookahead.as_deref(),
-            step.lookahead_bound,
-            step.keep_state,
-        ))
+        std::future::ready(evaluator.run(&step))
     }
 }
 
