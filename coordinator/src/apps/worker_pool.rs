@@ -119,9 +119,7 @@ impl WorkerPool {
         shared.work_ready.notify_one();
         PoolJob { slot, receiver }
     }
-}
 
-impl WorkerPool {
     /// Runs `work` on a pool thread (or, awaited on one, where it is awaited); the future
     /// gives its value, or why there is none: it panicked, or the pool shut down first.
     pub(crate) fn run<T: Send + 'static>(
