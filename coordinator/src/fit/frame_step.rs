@@ -5,6 +5,7 @@ use std::future::Future;
 use std::pin::Pin;
 use std::sync::{Arc, Mutex, OnceLock};
 use std::task::{Context, Poll};
+use std::thread::{self, ThreadId};
 
 use clothfit_cloth::dynamics::ClothState;
 use clothfit_cloth::math::Vec3;
@@ -181,22 +182,32 @@ impl StepEvaluator for FrameEvaluator {
     }
 }
 
-/// A trial's evaluators not in use, and how to make another: one per step running at once.
+/// A trial's evaluators not in use, each with the thread that last ran it, and how to make
+/// another: one per step running at once.
 struct Evaluators<E> {
-    idle: Mutex<Vec<E>>,
+    idle: Mutex<Vec<(ThreadId, E)>>,
     make: Box<dyn Fn() -> E + Send + Sync>,
 }
 
 impl<E> Evaluators<E> {
+    /// The evaluator this thread ran last, whose buffers are still in its core's caches, or
+    /// another idle one, or a new one.
     fn take(&self) -> E {
-        let idle = self.idle.lock().unwrap_or_else(|p| p.into_inner()).pop();
-        idle.unwrap_or_else(|| (self.make)())
+        let here = thread::current().id();
+        let mut idle = self.idle.lock().unwrap_or_else(|p| p.into_inner());
+        let mine = idle.iter().position(|(last, _)| *last == here);
+        let taken = match mine {
+            Some(k) => Some(idle.swap_remove(k).1),
+            None => idle.pop().map(|(_, e)| e),
+        };
+        drop(idle);
+        taken.unwrap_or_else(|| (self.make)())
     }
 
     /// A step restores the evaluator's whole state, so any idle one serves the next step.
     fn put(&self, evaluator: E) {
         let mut idle = self.idle.lock().unwrap_or_else(|p| p.into_inner());
-        idle.push(evaluator);
+        idle.push((thread::current().id(), evaluator));
     }
 }
 
