@@ -58,7 +58,8 @@ pub struct StepValue {
     pub error: f64,
     /// Fit error at the next frame, when a look-ahead was asked for and not skipped.
     pub lookahead_error: Option<f64>,
-    /// The reached state, when asked for.
+    /// The reached state, when asked for, or when the step ran here, where it costs a copy
+    /// (a frame's search keeps its trials' states, so that its winner need not be run again).
     pub reached: Option<ClothState>,
     /// One-frame simulations run for it: none when a memo knew it ([`super::StepMemo`]).
     pub simulated: u32,
@@ -101,19 +102,22 @@ pub fn run_step(
     let error = evaluator
         .evaluate(frame, start, targets)
         .map_err(|e| e.to_string())?;
-    let reached = keep_state.then(|| evaluator.state().clone());
-    let lookahead_error = match lookahead.filter(|_| !skips_lookahead(error, lookahead_bound)) {
-        Some(next) => {
-            let reached = evaluator.state().clone();
-            Some(
-                evaluator
-                    .evaluate(frame + 1, &reached, next)
-                    .map_err(|e| e.to_string())?,
-            )
-        }
-        None => None,
+    let lookahead = lookahead.filter(|_| !skips_lookahead(error, lookahead_bound));
+    // The look-ahead starts from a copy of the reached state, which is then the one kept.
+    let reached = (keep_state || lookahead.is_some()).then(|| evaluator.state().clone());
+    let lookahead_error = match (lookahead, &reached) {
+        (Some(next), Some(reached)) => Some(
+            evaluator
+                .evaluate(frame + 1, reached, next)
+                .map_err(|e| e.to_string())?,
+        ),
+        _ => None,
     };
-    Ok(StepValue::ran(error, lookahead_error, reached))
+    Ok(StepValue::ran(
+        error,
+        lookahead_error,
+        reached.filter(|_| keep_state),
+    ))
 }
 
 /// Runs steps on the calling thread, one at a time.
@@ -169,6 +173,9 @@ pub trait StepEvaluator: Send + 'static {
 }
 
 impl StepEvaluator for FrameEvaluator {
+    /// Runs `step` and returns its reached state whether or not it asks for it: here that
+    /// costs a copy, which lets a frame's search keep its winner's state instead of running
+    /// the winner again.
     fn run(&mut self, step: &FrameStep) -> Result<StepValue, String> {
         run_step(
             self,
@@ -177,7 +184,7 @@ impl StepEvaluator for FrameEvaluator {
             &step.targets,
             step.lookahead.as_deref(),
             step.lookahead_bound,
-            step.keep_state,
+            true,
         )
     }
 }
@@ -380,5 +387,31 @@ mod tests {
             record.counts.lock().unwrap().overlapped,
             "two steps ran at once"
         );
+    }
+
+    /// A step run here returns the state it reaches whether or not it asks for it, with or
+    /// without a look-ahead after it.
+    #[test]
+    fn a_step_run_here_returns_its_state_asked_or_not() {
+        let data = super::super::small_lift_corner(3);
+        let observations = Arc::new(Observations::new(&data));
+        let pose = Pose::default();
+        let steps = LocalSteps::new(&data.scene, &data.scene.fabric, &pose, &observations);
+        let start = StartState::new(ClothState::at_rest(data.scene.grid.flat_positions(&pose)));
+        let step = |keep_state, lookahead| FrameStep {
+            frame: 1,
+            start: Arc::clone(&start),
+            targets: vec![Vec3::new(0.0, 0.05, 0.0)],
+            lookahead,
+            lookahead_bound: None,
+            keep_state,
+        };
+        let run = |s| futures::executor::block_on(steps.step(s)).expect("a step");
+        let kept = run(step(true, None));
+        assert!(kept.reached.is_some());
+        for lookahead in [None, Some(vec![Vec3::new(0.0, 0.1, 0.0)])] {
+            let value = run(step(false, lookahead));
+            assert_eq!((value.error, &value.reached), (kept.error, &kept.reached));
+        }
     }
 }

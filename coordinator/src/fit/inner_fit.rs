@@ -14,7 +14,7 @@ use crate::apps::{
     Apps, AppsConfig, EvalOutcome, Evaluator, Incumbent, Problem, Progress, Variable,
 };
 
-use super::frame_step::{FrameStep, FrameStepper, LocalSteps, StartState};
+use super::frame_step::{FrameStep, FrameStepper, LocalSteps, StartState, StepValue};
 use super::step_memo::{Memoised, StepMemo};
 use super::trial::Trial;
 use super::InnerConfig;
@@ -273,6 +273,7 @@ impl Chain {
             fit.failure = Some(format!("frame {frame}: {reason}"));
             fit.total_error = f64::INFINITY;
         };
+        let kept = outcome.reached.filter(|_| !outcome.blind);
         let Some((mut targets, _search_value)) = outcome.best else {
             fail(fit, outcome.reason);
             return evaluations;
@@ -286,33 +287,43 @@ impl Chain {
             tracing::debug!(frame, "the cameras cannot see the driven points move");
             targets.clone_from(&fit.driven[fit.driven.len() - 1]);
         }
-        // Re-run the winner to get its end state (the search keeps values, not states). The
-        // search's value may include the smoothness and look-ahead terms; the frame's error
-        // is the silhouette error alone.
-        let rerun = steps
-            .step(FrameStep {
-                frame,
-                start: Arc::clone(&self.state),
-                targets: targets.clone(),
-                lookahead: None,
-                lookahead_bound: None,
-                keep_state: true,
-            })
-            .await;
-        let (error, reached) = match rerun {
-            Ok(v) => match v.reached {
-                Some(reached) => (v.error, reached),
-                None => {
-                    fail(fit, "the step sent no state back".to_string());
-                    return evaluations;
+        // The winner's end state: its step's, when that ran here; else the winner runs again
+        // (a worker keeps the states it reaches for the next frame's steps, and a memo holds
+        // values, not states). The search's value may include the smoothness and look-ahead
+        // terms; the frame's error is the fit error alone.
+        let (error, reached) = match kept {
+            Some(kept) => kept,
+            None => {
+                let rerun = steps
+                    .step(FrameStep {
+                        frame,
+                        start: Arc::clone(&self.state),
+                        targets: targets.clone(),
+                        lookahead: None,
+                        lookahead_bound: None,
+                        keep_state: true,
+                    })
+                    .await;
+                match rerun {
+                    Ok(StepValue {
+                        error,
+                        reached: Some(reached),
+                        ..
+                    }) => {
+                        evaluations += 1;
+                        (error, reached)
+                    }
+                    Ok(_) => {
+                        fail(fit, "the step sent no state back".to_string());
+                        return evaluations;
+                    }
+                    Err(e) => {
+                        fail(fit, e);
+                        return evaluations;
+                    }
                 }
-            },
-            Err(e) => {
-                fail(fit, e);
-                return evaluations;
             }
         };
-        evaluations += 1;
         fit.positions.push(reached.positions.clone());
         self.state = StartState::new(reached);
         fit.total_error += error;
@@ -502,6 +513,8 @@ struct FrameContext<'a> {
 
 struct FrameOutcome {
     best: Option<(Vec<Vec3>, f64)>,
+    /// The best trial's own error and reached state, when its step returned the state.
+    reached: Option<(f64, ClothState)>,
     evaluations: u64,
     /// Every trial scored the same silhouette error: the search had nothing to go by.
     blind: bool,
@@ -535,6 +548,7 @@ async fn fit_one_frame(
         .collect();
     let failed = |reason: String| FrameOutcome {
         best: None,
+        reached: None,
         evaluations: 0,
         blind: false,
         reason,
@@ -573,10 +587,12 @@ async fn fit_one_frame(
         incumbent,
         seen: Mutex::new((f64::INFINITY, f64::NEG_INFINITY, 0)),
         simulations: AtomicU64::new(0),
+        reached: Mutex::new(Vec::new()),
     };
     let mut search = search;
     match search.run(&objective).await {
         Ok(r) => FrameOutcome {
+            reached: objective.reached_at(&to_points(&r.best_x)),
             best: Some((to_points(&r.best_x), r.best_value)),
             evaluations: objective.simulations.load(Ordering::Relaxed),
             blind: objective.is_flat(),
@@ -608,6 +624,8 @@ struct FrameObjective<'a, S> {
     seen: Mutex<(f64, f64, u64)>,
     /// One-frame simulations run.
     simulations: AtomicU64,
+    /// The targets, own error and reached state of each trial whose step returned its state.
+    reached: Mutex<Vec<(Vec<Vec3>, f64, ClothState)>>,
 }
 
 impl<S> FrameObjective<'_, S> {
@@ -617,6 +635,15 @@ impl<S> FrameObjective<'_, S> {
         *low = low.min(silhouettes);
         *high = high.max(silhouettes);
         *count += 1;
+    }
+
+    /// The own error and reached state of the trial at `targets`, to the bit, when its step
+    /// returned its state.
+    fn reached_at(&self, targets: &[Vec3]) -> Option<(f64, ClothState)> {
+        let mut reached = self.reached.lock().unwrap_or_else(|p| p.into_inner());
+        let k = reached.iter().position(|(at, _, _)| at == targets)?;
+        let (_, error, state) = reached.swap_remove(k);
+        Some((error, state))
     }
 
     /// Whether at least two trials were scored and all alike.
@@ -657,6 +684,7 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
             .is_some()
             .then(|| self.incumbent.value())
             .filter(|bound| bound.is_finite());
+        let at = targets.clone();
         let step = self.workspace.keeps(self.inside, &targets).then(|| {
             self.steps.step(FrameStep {
                 frame: self.frame,
@@ -672,10 +700,14 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
             let Some(step) = step else {
                 return EvalOutcome::failed("a driven point would leave the workspace");
             };
-            let value = match step.await {
+            let mut value = match step.await {
                 Ok(v) => v,
                 Err(reason) => return EvalOutcome::failed(reason),
             };
+            if let Some(state) = value.reached.take() {
+                let mut reached = self.reached.lock().unwrap_or_else(|p| p.into_inner());
+                reached.push((at, value.error, state));
+            }
             let mut silhouettes = value.error;
             self.simulations
                 .fetch_add(u64::from(value.simulated), Ordering::Relaxed);
@@ -1014,6 +1046,46 @@ mod tests {
             assert!(off < 0.003, "frame {frame} is {off} m off");
         }
         assert_fewer_simulations(&guided, &predicted, "the guide");
+    }
+
+    /// Returns every step's reached state, asked for or not, as steps run here do, and
+    /// counts the steps that ask for it.
+    struct Offering<S>(S, AtomicU64);
+
+    impl<S: FrameStepper> FrameStepper for Offering<S> {
+        fn step(&self, step: FrameStep) -> impl Future<Output = Result<StepValue, String>> + Send {
+            self.1
+                .fetch_add(u64::from(step.keep_state), Ordering::Relaxed);
+            self.0.step(FrameStep {
+                keep_state: true,
+                ..step
+            })
+        }
+    }
+
+    /// A frame whose winning trial returned its state is not run again, and the fit is the
+    /// same to the bit.
+    #[test]
+    fn a_winner_whose_state_came_back_is_not_run_again() {
+        let frames = 20;
+        let data = super::super::small_lift_corner(frames);
+        let trial = Trial::new(data.scene.fabric, Pose::default(), frames);
+        let config = InnerConfig::default();
+        let asked = fit_trial(&Follow(swing), &data, &trial, &config);
+        let offering = Offering(Follow(swing), AtomicU64::new(0));
+        let offered = fit_trial(&offering, &data, &trial, &config);
+        assert_eq!(offering.1.load(Ordering::Relaxed), 0, "no winner ran again");
+        assert_eq!(
+            asked.evaluations - offered.evaluations,
+            u64::from(frames - 1)
+        );
+        assert_eq!(
+            InnerFit {
+                evaluations: asked.evaluations,
+                ..offered
+            },
+            asked
+        );
     }
 
     #[test]
