@@ -641,7 +641,10 @@ impl<S> FrameObjective<'_, S> {
     /// returned its state.
     fn reached_at(&self, targets: &[Vec3]) -> Option<(f64, ClothState)> {
         let mut reached = self.reached.lock().unwrap_or_else(|p| p.into_inner());
-        let k = reached.iter().position(|(at, _, _)| at == targets)?;
+        // Compared bit by bit: a target of −0 is not the step of a target of +0.
+        let bits = |p: &[Vec3]| -> Vec<u64> { p.iter().flatten().map(|c| c.to_bits()).collect() };
+        let wanted = bits(targets);
+        let k = reached.iter().position(|(at, _, _)| bits(at) == wanted)?;
         let (_, error, state) = reached.swap_remove(k);
         Some((error, state))
     }
