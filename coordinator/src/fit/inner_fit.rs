@@ -624,8 +624,9 @@ struct FrameObjective<'a, S> {
     seen: Mutex<(f64, f64, u64)>,
     /// One-frame simulations run.
     simulations: AtomicU64,
-    /// The targets, own error and reached state of each trial whose step returned its state.
-    reached: Mutex<Vec<(Vec<Vec3>, f64, ClothState)>>,
+    /// The targets ([`target_bits`]), own error and reached state of each trial whose step
+    /// returned its state.
+    reached: Mutex<Vec<(Vec<u64>, f64, ClothState)>>,
 }
 
 impl<S> FrameObjective<'_, S> {
@@ -640,11 +641,9 @@ impl<S> FrameObjective<'_, S> {
     /// The own error and reached state of the trial at `targets`, to the bit, when its step
     /// returned its state.
     fn reached_at(&self, targets: &[Vec3]) -> Option<(f64, ClothState)> {
+        let wanted = target_bits(targets);
         let mut reached = self.reached.lock().unwrap_or_else(|p| p.into_inner());
-        // Compared bit by bit: a target of −0 is not the step of a target of +0.
-        let bits = |p: &[Vec3]| -> Vec<u64> { p.iter().flatten().map(|c| c.to_bits()).collect() };
-        let wanted = bits(targets);
-        let k = reached.iter().position(|(at, _, _)| bits(at) == wanted)?;
+        let k = reached.iter().position(|(at, _, _)| *at == wanted)?;
         let (_, error, state) = reached.swap_remove(k);
         Some((error, state))
     }
@@ -687,7 +686,7 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
             .is_some()
             .then(|| self.incumbent.value())
             .filter(|bound| bound.is_finite());
-        let at = targets.clone();
+        let at = target_bits(&targets);
         let step = self.workspace.keeps(self.inside, &targets).then(|| {
             self.steps.step(FrameStep {
                 frame: self.frame,
@@ -729,6 +728,12 @@ impl<S: FrameStepper> Evaluator for FrameObjective<'_, S> {
             })
         }
     }
+}
+
+/// Every coordinate of `targets` as its bits, so that trials match to the bit (a target of
+/// −0 is not the step of a target of +0).
+fn target_bits(targets: &[Vec3]) -> Vec<u64> {
+    targets.iter().flatten().map(|c| c.to_bits()).collect()
 }
 
 /// The first step of the next frame's search: twice how far this frame's search moved the
