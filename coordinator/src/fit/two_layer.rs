@@ -28,6 +28,12 @@ const POSE_TRIAL_FRAMES: u32 = 10;
 /// trials' errors differ by about as much.
 const POSE_MOTION_ERROR: f64 = 0.1;
 
+/// How many of a fabric's fits over every frame run at once. Each later pair is bounded by
+/// the fits before it; two keep two cores busy (each fit's frame searches send waves of two
+/// trials) while leaving most fits a bound. A constant, not the worker count, so that which
+/// fits stop early is the same with any number of workers.
+const FITS_AT_ONCE: usize = 2;
+
 /// Why a fit failed.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -427,12 +433,12 @@ async fn fit_every_frame(
 
 /// The inner fit of `trial` with each of `config.lookaheads` as its look-ahead weight and each
 /// of `config.final_smoothness()` as its smoothness, keeping the one with the lowest total
-/// error (the first of equals), and the simulations run. The look-ahead weights of one
-/// smoothness run at once, one smoothness after the other: a fit whose running error passes
-/// the lowest total so far cannot be kept, so it stops there. `known` is the fit with one of
-/// the look-ahead weights and the frame searches' own smoothness, already run. Which frames a
-/// frame-by-frame fit of a swing loses is chaotic in both weights, and a fit that lost the
-/// cloth scores far worse on the fit cameras than one that followed it.
+/// error (the first of equals), and the simulations run. They run [`FITS_AT_ONCE`] at a
+/// time, every weight of one smoothness before the next smoothness: a fit whose running error
+/// passes the lowest total of those before it cannot be kept, so it stops there. `known` is
+/// the fit with one of the look-ahead weights and the frame searches' own smoothness, already
+/// run. Which frames a frame-by-frame fit of a swing loses is chaotic in both weights, and a
+/// fit that lost the cloth scores far worse on the fit cameras than one that followed it.
 async fn best_lookahead(
     runner: &impl TrialRunner,
     trial: Trial,
@@ -451,16 +457,16 @@ async fn best_lookahead(
         .into_iter()
         .collect();
     let mut evaluations = 0;
+    let mut queued = Vec::new();
     for s in config.final_smoothness() {
         let weights: Vec<f64> = (config.final_lookaheads().into_iter())
             .filter(|&w| known_weight.is_none_or(|k| (k, own) != (w, s)))
             .collect();
         let trial = Trial {
             smoothness: smoothness(s),
-            abandon_above: lowest_complete(fits.iter().map(|(_, o)| o)),
             ..trial.clone()
         };
-        let runs: Vec<_> = if config.rescue && !weights.is_empty() {
+        if config.rescue && !weights.is_empty() {
             let trial = Trial {
                 chains: Some(Chains {
                     lookaheads: weights,
@@ -468,21 +474,30 @@ async fn best_lookahead(
                 }),
                 ..trial
             };
-            vec![((None, s), trial)]
+            queued.push(((None, s), trial));
         } else {
-            (weights.into_iter())
-                .map(|w| {
-                    let trial = Trial {
-                        lookahead: Some(w),
-                        ..trial.clone()
-                    };
-                    ((Some(w), s), trial)
-                })
-                .collect()
-        };
-        let runs = runs
-            .into_iter()
-            .map(|(weights, trial)| async move { (weights, runner.run(trial).await) });
+            queued.extend(weights.into_iter().map(|w| {
+                let trial = Trial {
+                    lookahead: Some(w),
+                    ..trial.clone()
+                };
+                ((Some(w), s), trial)
+            }));
+        }
+    }
+    // A few at a time, each bounded by the lowest total of those run before it: the more
+    // fits have run, the sooner one that lost the cloth passes that bound and stops. With
+    // rescue each smoothness is one trial of chains, and they run one after the other.
+    let at_once = if config.rescue { 1 } else { FITS_AT_ONCE };
+    for batch in queued.chunks(at_once) {
+        let bound = lowest_complete(fits.iter().map(|(_, o)| o));
+        let runs = batch.iter().map(|(weights, trial)| {
+            let trial = Trial {
+                abandon_above: bound,
+                ..trial.clone()
+            };
+            async move { (*weights, runner.run(trial).await) }
+        });
         let ran = futures::future::join_all(runs).await;
         evaluations += ran.iter().map(|(_, o)| o.evaluations).sum::<u64>();
         fits.extend(ran);
@@ -1025,7 +1040,8 @@ mod tests {
                 weights.ends_with(&[1.0, 2.0, 3.0]) || weights.ends_with(&[0.5, 1.0, 2.0, 3.0]),
                 "{weights:?}"
             );
-            // Bounded by the search's own fit where there is one (the stage covers every
+            // They run a few at a time, each bounded by the lowest total of the fits before
+            // it, the search's own among them where there is one (the stage covers every
             // frame): a fit that passes it cannot be kept.
             let known = trials
                 .iter()
@@ -1034,8 +1050,20 @@ mod tests {
                     t.lookahead.is_none() && t.fabric == outcome.fabric && o.abandoned_at.is_none()
                 })
                 .map(|(_, o)| o.total_error);
-            let bound = if one_stage { known } else { None };
-            assert!(weighted.iter().all(|(t, _)| t.abandon_above == bound));
+            let mut lowest = if one_stage { known } else { None };
+            let mut bounded = 0;
+            for batch in weighted.chunks(FITS_AT_ONCE) {
+                assert!(batch.iter().all(|(t, _)| t.abandon_above == lowest));
+                bounded += batch.len() * usize::from(lowest.is_some());
+                let complete = batch.iter().filter(|(_, o)| o.failure.is_none());
+                lowest = (complete.map(|(_, o)| o.total_error))
+                    .chain(lowest)
+                    .min_by(f64::total_cmp);
+            }
+            assert!(
+                bounded >= weighted.len() - FITS_AT_ONCE,
+                "{bounded} bounded"
+            );
             let (kept, kept_outcome) = weighted
                 .iter()
                 .rev()
@@ -1417,14 +1445,22 @@ mod tests {
             .map(|e| e * 0.5)
             .collect();
         assert_eq!(outcome.best.frame_errors, halved);
-        // The unsmoothed fits are bounded by the search's own fit, the smoothed ones, which
-        // run after them, by the lowest of those: the fit with look-ahead 3.
-        let (unsmoothed, unscaled) = fit(None, 1.0);
-        assert_eq!(unsmoothed.abandon_above, Some(unscaled.total_error));
-        let lowest = fit(None, 3.0).1.total_error * 0.8;
-        for w in [0.5, 1.0, 2.0, 3.0] {
-            assert_eq!(fit(Some(10.0), w).0.abandon_above, Some(lowest));
+        // Two at a time, the unsmoothed fits first, each pair bounded by the lowest total
+        // of the fits before it: the first pair by the search's own fit, the next (look-ahead
+        // 3 and the first smoothed fit) by the same, the next by look-ahead 3's, the lowest
+        // unsmoothed fit, and the last by the smoothed look-ahead 2's.
+        assert_eq!(FITS_AT_ONCE, 2);
+        let (_, unscaled) = fit(None, 1.0);
+        let bound = |smoothness, w| fit(smoothness, w).0.abandon_above;
+        for (smoothness, w) in [(None, 1.0), (None, 2.0), (None, 3.0), (Some(10.0), 0.5)] {
+            assert_eq!(bound(smoothness, w), Some(unscaled.total_error));
         }
+        let lowest = fit(None, 3.0).1.total_error * 0.8;
+        for w in [1.0, 2.0] {
+            assert_eq!(bound(Some(10.0), w), Some(lowest));
+        }
+        let lowest = fit(Some(10.0), 2.0).1.total_error * 0.5;
+        assert_eq!(bound(Some(10.0), 3.0), Some(lowest));
     }
 
     #[test]
