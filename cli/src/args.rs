@@ -358,9 +358,13 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub fabric: Option<String>,
     /// Driven-point motion: `truth` (truth/driven.csv) or a CSV path (frame,index,x,y,z).
-    /// Default: the scene's own trajectories.
+    /// Default: the scene's own trajectories, or the `--result`'s motion.
     #[arg(long)]
     pub driven: Option<String>,
+    /// Replays a result (`result.json` as `clothfit fit` writes it): its fabric, first pose
+    /// and driven motion, unless `--fabric` or `--driven` say otherwise.
+    #[arg(long)]
+    pub result: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -591,7 +595,13 @@ mod tests {
         assert_eq!(s.scene, PathBuf::from("s"));
         assert_eq!(s.fabric.as_deref(), Some("bend=0.1"));
         assert_eq!(s.driven.as_deref(), Some("truth"));
+        assert_eq!(s.result, None);
         assert!(parse(&["simulate", "s"]).is_err(), "--out is required");
+        let cli = parse(&["simulate", "s", "--out", "o", "--result", "r/result.json"]);
+        let Command::Simulate(s) = cli.unwrap().command else {
+            panic!("not simulate")
+        };
+        assert_eq!(s.result, Some(PathBuf::from("r/result.json")));
     }
 
     #[test]

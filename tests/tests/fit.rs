@@ -63,6 +63,40 @@ fn fit_writes_a_complete_result_directory() {
             "{cam}"
         );
     }
+    replaying_the_result_gives_it_back(scene, &out);
+}
+
+/// `clothfit simulate --result` runs the fit's fabric, pose and motion as the fit simulated
+/// them: the same scores and meshes to the bit. A result that does not fit the scene is an
+/// error naming the file.
+fn replaying_the_result_gives_it_back(scene: &str, fit: &std::path::Path) {
+    let replay = fit.with_file_name("replay");
+    let simulate = |result: &std::path::Path| {
+        clothfit(&[
+            "simulate",
+            scene,
+            "--out",
+            replay.to_str().unwrap(),
+            "--result",
+            result.to_str().unwrap(),
+        ])
+    };
+    simulate(&fit.join("result.json")).success();
+    let (fitted, replayed) = (read_result(fit), read_result(&replay));
+    for key in ["fabric", "initial_pose", "frames", "total_error"] {
+        assert_eq!(fitted[key], replayed[key], "{key}");
+    }
+    for frame in 0..8 {
+        let mesh = format!("mesh/{frame:06}.obj");
+        let read = |dir: &std::path::Path| std::fs::read(dir.join(&mesh)).unwrap();
+        assert!(read(fit) == read(&replay), "{mesh} differs");
+    }
+    // Three frames of the scene's eight.
+    let mut short = fitted.clone();
+    short["frames"].as_array_mut().unwrap().truncate(3);
+    let short_json = fit.with_file_name("short.json");
+    std::fs::write(&short_json, short.to_string()).unwrap();
+    simulate(&short_json).failure_mentioning("short.json: has 3 frames, the scene needs 8");
 }
 
 /// A 6×6 scene with its fabric fixed: every `[fit.bounds.*]` table dropped.

@@ -1,4 +1,5 @@
-//! `clothfit simulate`: a forward run with given fabric and driven motion, scored per camera.
+//! `clothfit simulate`: a forward run with given fabric and driven motion, scored per camera;
+//! with `--result`, a fit's result replayed (the inner fit simulates each frame as this does).
 
 use std::path::Path;
 use std::sync::Arc;
@@ -8,7 +9,7 @@ use anyhow::{bail, Context, Result};
 use clothfit_cloth::io::read_truth_driven;
 use clothfit_cloth::math::Vec3;
 use clothfit_cloth::pipeline::{simulate_observed_frames, Observations};
-use clothfit_cloth::scene::{InitialPose, SceneData};
+use clothfit_cloth::scene::{InitialPose, RunResult, SceneData};
 use tracing::info;
 
 use crate::args::SimulateArgs;
@@ -19,13 +20,25 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     let started = Instant::now();
     let data = crate::scene_input::load(&args.scene)?;
     let scene = &data.scene;
-    let fabric = fabric_spec::resolve(args.fabric.as_deref(), &scene.fabric, &args.scene)?;
-    let driven = driven_motion(args.driven.as_deref(), &data, &args.scene)?;
-    let InitialPose::Known(pose) = scene.initial else {
-        bail!(
-            "{}: cloth.initial = \"estimate\": simulate needs a known pose (cloth.origin, cloth.yaw_deg)",
+    let replayed = (args.result.as_deref())
+        .map(|path| Ok::<_, anyhow::Error>((path, read_result(path)?)))
+        .transpose()?;
+    let base = replayed.as_ref().map_or(&scene.fabric, |(_, r)| &r.fabric);
+    let fabric = fabric_spec::resolve(args.fabric.as_deref(), base, &args.scene)?;
+    let motion = match (&replayed, args.driven.as_deref()) {
+        (Some((path, result)), None) => result_motion(result, path),
+        (_, spec) => driven_motion(spec, &data, &args.scene)?,
+    };
+    check_motion(&motion, &data)?;
+    let driven = motion.frames;
+    let pose = match (&replayed, &scene.initial) {
+        (Some((_, result)), _) => result.initial_pose,
+        (None, InitialPose::Known(pose)) => *pose,
+        (None, _) => bail!(
+            "{}: cloth.initial = \"estimate\": simulate needs a known pose (cloth.origin, \
+             cloth.yaw_deg) or a fit's --result",
             args.scene.join("scene.toml").display()
-        );
+        ),
     };
     // A scene with `[tracking]` or `[silhouette_pull]` is pulled here too, as its fits are.
     let observations = Arc::new(Observations::new(&data));
@@ -46,8 +59,87 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     Ok(())
 }
 
+/// A `result.json`, with a reason naming the file where it cannot be read or its fabric is
+/// not one a simulation accepts.
+fn read_result(path: &Path) -> Result<RunResult> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let result: RunResult = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a result.json", path.display()))?;
+    if let Err((param, reason)) = result.fabric.validate() {
+        bail!(
+            "{}: fabric.{} {reason} (got {})",
+            path.display(),
+            param.name(),
+            result.fabric.get(param)
+        );
+    }
+    Ok(result)
+}
+
+/// The driven positions `[frame][point]` of the result read from `path`.
+fn result_motion(result: &RunResult, path: &Path) -> Motion {
+    let frames = (result.frames.iter())
+        .map(|f| {
+            f.driven
+                .iter()
+                .map(|p| Vec3::new(p[0], p[1], p[2]))
+                .collect()
+        })
+        .collect();
+    // A result's frames are its frames 0, 1, 2, …; one out of place is no motion to replay.
+    let misplaced = (result.frames.iter().enumerate())
+        .find(|(k, f)| f.frame as usize != *k)
+        .map(|(k, f)| (k, f.frame));
+    Motion {
+        frames,
+        source: path.display().to_string(),
+        misplaced,
+    }
+}
+
+/// Driven positions `[frame][point]` and where they came from.
+struct Motion {
+    frames: Vec<Vec<Vec3>>,
+    source: String,
+    /// The first entry whose frame number is not its place, if any (results only).
+    misplaced: Option<(usize, u32)>,
+}
+
+/// Whether `motion` has every frame of the scene, in order, each with every driven point.
+fn check_motion(motion: &Motion, data: &SceneData) -> Result<()> {
+    let scene = &data.scene;
+    let Motion {
+        frames,
+        source,
+        misplaced,
+    } = motion;
+    if let Some((k, frame)) = misplaced {
+        bail!("{source}: frames[{k}] is frame {frame}, not frame {k}");
+    }
+    if frames.len() < scene.frames as usize {
+        bail!(
+            "{source}: has {} frames, the scene needs {}",
+            frames.len(),
+            scene.frames
+        );
+    }
+    if let Some((f, points)) = frames
+        .iter()
+        .enumerate()
+        .find(|(_, p)| p.len() != scene.driven.len())
+    {
+        bail!(
+            "{source}: frame {f} has {} driven points, the scene has {}",
+            points.len(),
+            scene.driven.len()
+        );
+    }
+    Ok(())
+}
+
 /// Driven positions `[frame][point]` for every frame of the scene.
-fn driven_motion(spec: Option<&str>, data: &SceneData, scene_dir: &Path) -> Result<Vec<Vec<Vec3>>> {
+fn driven_motion(spec: Option<&str>, data: &SceneData, scene_dir: &Path) -> Result<Motion> {
     let scene = &data.scene;
     let (frames, source) = match spec {
         Some("truth") => {
@@ -72,23 +164,9 @@ fn driven_motion(spec: Option<&str>, data: &SceneData, scene_dir: &Path) -> Resu
             (frames, "scene.toml".to_string())
         }
     };
-    if frames.len() < scene.frames as usize {
-        bail!(
-            "{source}: has {} frames, the scene needs {}",
-            frames.len(),
-            scene.frames
-        );
-    }
-    if let Some((f, points)) = frames
-        .iter()
-        .enumerate()
-        .find(|(_, p)| p.len() != scene.driven.len())
-    {
-        bail!(
-            "{source}: frame {f} has {} driven points, the scene has {}",
-            points.len(),
-            scene.driven.len()
-        );
-    }
-    Ok(frames)
+    Ok(Motion {
+        frames,
+        source,
+        misplaced: None,
+    })
 }

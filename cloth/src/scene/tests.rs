@@ -664,6 +664,20 @@ fn results_serialise_as_the_format_shows() {
     assert_eq!(back, result);
 }
 
+/// A result's numbers read back as written, to the bit, so a fit replayed from its
+/// `result.json` is the fit. serde_json's default conversion reads this one a unit in the
+/// last place low; the workspace enables its exact one (`float_roundtrip`).
+#[test]
+fn result_json_reads_every_number_back_to_the_bit() {
+    let hard = 130.65331632653061_f64;
+    let text = serde_json::to_string(&[hard, 0.1 + 0.2, 1.0 / 3.0]).expect("serialises");
+    let back: Vec<f64> = serde_json::from_str(&text).expect("reads back");
+    assert_eq!(
+        back.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        [hard, 0.1 + 0.2, 1.0 / 3.0].map(f64::to_bits)
+    );
+}
+
 mod round_trip {
     use proptest::prelude::*;
 
