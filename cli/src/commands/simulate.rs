@@ -21,12 +21,12 @@ pub fn run(args: &SimulateArgs) -> Result<()> {
     let data = crate::scene_input::load(&args.scene)?;
     let scene = &data.scene;
     let replayed = (args.result.as_deref())
-        .map(|path| Ok::<_, anyhow::Error>((path, read_result(path)?)))
+        .map(|path| read_result(path).map(|result| (path, result)))
         .transpose()?;
     let base = replayed.as_ref().map_or(&scene.fabric, |(_, r)| &r.fabric);
     let fabric = fabric_spec::resolve(args.fabric.as_deref(), base, &args.scene)?;
     let motion = match (&replayed, args.driven.as_deref()) {
-        (Some((path, result)), None) => result_motion(result, path),
+        (Some((path, result)), None) => result_motion(result, path)?,
         (_, spec) => driven_motion(spec, &data, &args.scene)?,
     };
     check_motion(&motion, &data)?;
@@ -77,8 +77,17 @@ fn read_result(path: &Path) -> Result<RunResult> {
     Ok(result)
 }
 
-/// The driven positions `[frame][point]` of the result read from `path`.
-fn result_motion(result: &RunResult, path: &Path) -> Motion {
+/// The driven positions `[frame][point]` of the result read from `path`, whose frames must be
+/// its frames 0, 1, 2, … in order.
+fn result_motion(result: &RunResult, path: &Path) -> Result<Motion> {
+    let misplaced = (result.frames.iter().enumerate()).find(|(k, f)| f.frame as usize != *k);
+    if let Some((k, f)) = misplaced {
+        bail!(
+            "{}: frames[{k}] is frame {}, not frame {k}",
+            path.display(),
+            f.frame
+        );
+    }
     let frames = (result.frames.iter())
         .map(|f| {
             f.driven
@@ -87,36 +96,22 @@ fn result_motion(result: &RunResult, path: &Path) -> Motion {
                 .collect()
         })
         .collect();
-    // A result's frames are its frames 0, 1, 2, …; one out of place is no motion to replay.
-    let misplaced = (result.frames.iter().enumerate())
-        .find(|(k, f)| f.frame as usize != *k)
-        .map(|(k, f)| (k, f.frame));
-    Motion {
+    Ok(Motion {
         frames,
         source: path.display().to_string(),
-        misplaced,
-    }
+    })
 }
 
 /// Driven positions `[frame][point]` and where they came from.
 struct Motion {
     frames: Vec<Vec<Vec3>>,
     source: String,
-    /// The first entry whose frame number is not its place, if any (results only).
-    misplaced: Option<(usize, u32)>,
 }
 
-/// Whether `motion` has every frame of the scene, in order, each with every driven point.
+/// Whether `motion` has every frame of the scene, each with every driven point.
 fn check_motion(motion: &Motion, data: &SceneData) -> Result<()> {
     let scene = &data.scene;
-    let Motion {
-        frames,
-        source,
-        misplaced,
-    } = motion;
-    if let Some((k, frame)) = misplaced {
-        bail!("{source}: frames[{k}] is frame {frame}, not frame {k}");
-    }
+    let Motion { frames, source } = motion;
     if frames.len() < scene.frames as usize {
         bail!(
             "{source}: has {} frames, the scene needs {}",
@@ -164,9 +159,5 @@ fn driven_motion(spec: Option<&str>, data: &SceneData, scene_dir: &Path) -> Resu
             (frames, "scene.toml".to_string())
         }
     };
-    Ok(Motion {
-        frames,
-        source,
-        misplaced: None,
-    })
+    Ok(Motion { frames, source })
 }
