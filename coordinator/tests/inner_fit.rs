@@ -92,7 +92,7 @@ fn the_inner_fit_tracks_the_corner_with_the_true_fabric() {
 }
 
 #[test]
-fn the_pose_search_finds_where_the_cloth_lies() {
+fn the_pose_search_finds_where_the_cloth_lies_to_a_fraction_of_a_millimetre() {
     use clothfit_coordinator::fit::{estimate_pose, symmetric_poses, PoseSearchConfig};
     let params = LiftCornerParams {
         resolution: 10,
@@ -109,18 +109,45 @@ fn the_pose_search_finds_where_the_cloth_lies() {
     synth.scene.initial = clothfit_cloth::scene::InitialPose::Known(truth);
     let (data, _) = synth.render(&truth).unwrap();
     let observations = Arc::new(Observations::new(&data));
-    let found = estimate_pose(&data.scene, &observations, &PoseSearchConfig::default());
-    let close = symmetric_poses(&data.scene, &found.pose)
-        .into_iter()
-        .any(|p| {
-            let d = libm::hypot(p.origin[0] - truth.origin[0], p.origin[2] - truth.origin[2]);
-            let dyaw = ((p.yaw_deg - truth.yaw_deg + 180.0).rem_euclid(360.0) - 180.0).abs();
-            d < 0.01 && dyaw < 1.0
-        });
+    // How far the nearest symmetric pose of `found` is from the truth: metres, degrees.
+    let miss = |found: &Pose| {
+        symmetric_poses(&data.scene, found)
+            .into_iter()
+            .map(|p| {
+                let d = libm::hypot(p.origin[0] - truth.origin[0], p.origin[2] - truth.origin[2]);
+                let dyaw = ((p.yaw_deg - truth.yaw_deg + 180.0).rem_euclid(360.0) - 180.0).abs();
+                (d, dyaw)
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap_or((f64::INFINITY, f64::INFINITY))
+    };
+    let estimate =
+        |config| futures::executor::block_on(estimate_pose(&data.scene, &observations, &config));
+    let annealed = estimate(PoseSearchConfig {
+        polish_tolerance: None,
+        ..PoseSearchConfig::default()
+    });
+    let found = estimate(PoseSearchConfig::default());
+    let (annealed_miss, found_miss) = (miss(&annealed.pose), miss(&found.pose));
     assert!(
-        close,
+        annealed_miss.0 < 0.01 && annealed_miss.1 < 1.0,
+        "annealed {:?} (error {}), truth {truth:?}",
+        annealed.pose,
+        annealed.error
+    );
+    // The frame-0 error is sharp at the truth, finer than the annealing's last proposals:
+    // the polish finds the pose to a fraction of a millimetre.
+    assert!(
+        found_miss.0 < 5e-4 && found_miss.1 < 0.05,
         "found {:?} (error {}), truth {truth:?}",
-        found.pose, found.error
+        found.pose,
+        found.error
+    );
+    assert!(
+        found.error < annealed.error / 10.0,
+        "polished {}, annealed {}",
+        found.error,
+        annealed.error
     );
 }
 

@@ -1,4 +1,4 @@
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use clothfit_cloth::math::{Real, Vec3};
 use clothfit_cloth::model::{Fabric, Pose};
@@ -7,6 +7,8 @@ use clothfit_cloth::raster::BitMask;
 use clothfit_cloth::scene::{CameraUse, Scene};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+use crate::apps::{Apps, AppsConfig, AppsResult, EvalOutcome, InlineEvaluator, Problem, Variable};
 
 /// Settings of the simulated annealing that finds the cloth's pose on frame 0.
 #[derive(Clone, Debug, PartialEq)]
@@ -19,6 +21,9 @@ pub struct PoseSearchConfig {
     pub yaw_spread: (Real, Real),
     /// Seed of the proposals. Default 0.
     pub seed: u64,
+    /// Step tolerance of the pattern search that polishes the annealed pose, in m and
+    /// degrees; `None` keeps the annealed pose. Default 1e-5 m and 0.001°.
+    pub polish_tolerance: Option<(Real, Real)>,
 }
 
 impl Default for PoseSearchConfig {
@@ -28,6 +33,7 @@ impl Default for PoseSearchConfig {
             position_spread: (0.2, 0.002),
             yaw_spread: (40.0, 0.2),
             seed: 0,
+            polish_tolerance: Some((1e-5, 1e-3)),
         }
     }
 }
@@ -43,9 +49,9 @@ pub struct PoseEstimate {
 
 /// Finds where the flat cloth lies at frame 0 by simulated annealing over its centre (x, z)
 /// and yaw, starting above the point where the fit cameras' silhouette centroids meet the
-/// ground. Silhouettes of a flat square cannot tell its corners apart: the caller resolves
-/// that symmetry (see [`symmetric_poses`]).
-pub fn estimate_pose(
+/// ground, then polishes the annealed pose by pattern search. Silhouettes of a flat square
+/// cannot tell its corners apart: the caller resolves that symmetry (see [`symmetric_poses`]).
+pub async fn estimate_pose(
     scene: &Scene,
     observations: &Arc<Observations>,
     config: &PoseSearchConfig,
@@ -99,12 +105,63 @@ pub fn estimate_pose(
             }
         }
     }
-    let ((cx, cz, yaw), error) = best;
+    let mut evaluations = n as u64 + 1;
+    let ((mut cx, mut cz, mut yaw), mut error) = best;
+    if let Some(tolerance) = config.polish_tolerance {
+        let spread = (config.position_spread.1, config.yaw_spread.1);
+        let polished = polish((cx, cz, yaw), spread, tolerance, |x| {
+            error_of(&pose_of(x.0, x.1, x.2))
+        })
+        .await;
+        // A polish that cannot run (spreads of zero, say) keeps the annealed pose.
+        if let Some(polished) = polished {
+            evaluations += polished.evaluations;
+            if polished.best_value < error {
+                (cx, cz, yaw) = (polished.best_x[0], polished.best_x[1], polished.best_x[2]);
+                error = polished.best_value;
+            }
+        }
+    }
     PoseEstimate {
         pose: pose_of(cx, cz, normalise_degrees(yaw)),
         error,
-        evaluations: n as u64 + 1,
+        evaluations,
     }
+}
+
+/// A compass search from the annealed centre and yaw `start` within four of the annealing's
+/// last proposal `spread` of it, its first steps two of them, down to `tolerance`. The
+/// frame-0 error is sharp at the cloth's pose (a fifth of a millimetre off scores about
+/// 0.001), far finer than the proposals the annealing ends with, and near it the error
+/// falls steadily towards the pose, which a pattern search follows.
+async fn polish(
+    start: (Real, Real, Real),
+    spread: (Real, Real),
+    tolerance: (Real, Real),
+    error_of: impl FnMut((Real, Real, Real)) -> Real + Send,
+) -> Option<AppsResult> {
+    let box_of = |at: Real, s: Real| Variable::linear(at - 4.0 * s, at + 4.0 * s).with_start(at);
+    let variables = vec![
+        box_of(start.0, spread.0),
+        box_of(start.1, spread.0),
+        box_of(start.2, spread.1),
+    ];
+    // The scaled range is eight spreads: the first step, a quarter of it, is two.
+    let step_tolerance = (tolerance.0 / spread.0).min(tolerance.1 / spread.1) / 8.0;
+    let config = AppsConfig {
+        step_tolerance,
+        // Any decrease counts: the error is exact, not noisy.
+        sufficient_decrease: 0.0,
+        deterministic: true,
+        ..AppsConfig::default()
+    };
+    let error_of = Mutex::new(error_of);
+    let objective = InlineEvaluator::new(|x: &[f64]| {
+        let mut error_of = error_of.lock().unwrap_or_else(|p| p.into_inner());
+        EvalOutcome::Value(error_of((x[0], x[1], x[2])))
+    });
+    let mut apps = Apps::new(Problem::new(variables).ok()?, config).ok()?;
+    apps.run(&objective).await.ok()
 }
 
 /// Poses whose flat cloth covers exactly the same ground as `pose`: rotations about its

@@ -151,7 +151,7 @@ async fn fit_async(
     let (pose, pose_estimate) = match scene.initial {
         InitialPose::Known(pose) => (pose, None),
         InitialPose::Estimate => {
-            let estimate = estimate_pose(scene, &observations, &PoseSearchConfig::default());
+            let estimate = estimate_pose(scene, &observations, &PoseSearchConfig::default()).await;
             // Frame 0 cannot tell symmetric poses apart; the first frames of motion can.
             let candidates = symmetric_poses(scene, &estimate.pose);
             let trial_frames = pose_trial_frames(scene, &observations, &estimate.pose, frames);
