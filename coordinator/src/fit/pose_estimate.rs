@@ -22,7 +22,8 @@ pub struct PoseSearchConfig {
     /// Seed of the proposals. Default 0.
     pub seed: u64,
     /// Step tolerance of the pattern search that polishes the annealed pose, in m and
-    /// degrees; `None` keeps the annealed pose. Default 1e-5 m and 0.001°.
+    /// degrees (the search stops at whichever is the finer fraction of its last spread, for
+    /// both); `None` keeps the annealed pose. Default 1e-5 m and 0.001°.
     pub polish_tolerance: Option<(Real, Real)>,
 }
 
