@@ -141,14 +141,16 @@ async fn polish(
     tolerance: (Real, Real),
     error_of: impl FnMut((Real, Real, Real)) -> Real + Send,
 ) -> Option<AppsResult> {
-    let box_of = |at: Real, s: Real| Variable::linear(at - 4.0 * s, at + 4.0 * s).with_start(at);
+    // The box reaches four spreads either side: the first step, a quarter of it, is two.
+    const REACH: Real = 4.0;
+    let box_of =
+        |at: Real, s: Real| Variable::linear(at - REACH * s, at + REACH * s).with_start(at);
     let variables = vec![
         box_of(start.0, spread.0),
         box_of(start.1, spread.0),
         box_of(start.2, spread.1),
     ];
-    // The scaled range is eight spreads: the first step, a quarter of it, is two.
-    let step_tolerance = (tolerance.0 / spread.0).min(tolerance.1 / spread.1) / 8.0;
+    let step_tolerance = (tolerance.0 / spread.0).min(tolerance.1 / spread.1) / (2.0 * REACH);
     let config = AppsConfig {
         step_tolerance,
         // Any decrease counts: the error is exact, not noisy.
