@@ -1,6 +1,7 @@
 //! Silhouette cost per camera view: project + rasterise, XOR/IoU against an observation, and both;
 //! the cost of one textured, shaded colour view of the same cloth (`textured_per_view`); and of
-//! its print, rendered and scored against an observed print (`print_per_view`).
+//! its print, rendered and scored against an observed print, alone and with the silhouette
+//! scored too (`print_per_view`).
 //!
 //! A 20 × 20-particle, 1 m cloth, lifted and folded, seen by a distorted 640 × 480 camera from
 //! about 2.5 m, so the silhouette covers a realistic part of the image.
@@ -193,6 +194,39 @@ fn bench_print(c: &mut Criterion) {
             black_box(s.normalised_xor(observed.area()))
         })
     });
+    // A trial that scores the print scores the silhouette too: read off the print's coverage,
+    // or rendered again by the silhouette rasteriser, as until 2026-12-25.
+    let observed_silhouette = {
+        let mut r = SilhouetteRenderer::new();
+        let (mask, _) = r.render(&cam, &folded_cloth(&grid, 0.0), &triangles);
+        ObservedMask::new(mask.clone())
+    };
+    let mut silhouettes = SilhouetteRenderer::new();
+    let (mask, bbox) = silhouettes.render(&cam, &simulated, &triangles);
+    let expected_silhouette = observed_silhouette.score(mask, &bbox).expect("same size");
+    let mut both = |b: &mut criterion::Bencher, rasterise_again: bool| {
+        b.iter(|| {
+            let (mask, bbox) = renderer.render(
+                &cam,
+                black_box(&simulated),
+                black_box(&uvs),
+                black_box(&triangles),
+                black_box(&map),
+            );
+            let print = observed.score(mask, &bbox).expect("same size");
+            let silhouette = if rasterise_again {
+                let (mask, bbox) = silhouettes.render(&cam, black_box(&simulated), &triangles);
+                observed_silhouette.score(mask, &bbox)
+            } else {
+                observed_silhouette.score(renderer.coverage(), &bbox)
+            }
+            .expect("same size");
+            assert_eq!((print, silhouette), (expected, expected_silhouette));
+            black_box((print, silhouette))
+        })
+    };
+    group.bench_function("with_silhouette_from_coverage", |b| both(b, false));
+    group.bench_function("with_silhouette_rasterised_again", |b| both(b, true));
     group.finish();
 }
 

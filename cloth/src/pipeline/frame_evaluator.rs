@@ -78,10 +78,9 @@ impl FrameEvaluator {
         self.run.restore(frame.saturating_sub(1), start);
         self.run.advance(targets)?;
         let positions = &self.run.state().positions;
-        let silhouettes = self.scorer.fit_error(frame, positions)?;
-        let print = match &mut self.print {
-            Some(print) => print.error(frame, positions)?,
-            None => 0.0,
+        let (silhouettes, print) = match &mut self.print {
+            Some(print) => print.errors(frame, positions, &mut self.scorer)?,
+            None => (self.scorer.fit_error(frame, positions)?, 0.0),
         };
         Ok(silhouettes + print + self.run.track_error())
     }

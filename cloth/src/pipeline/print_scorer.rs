@@ -4,7 +4,7 @@ use crate::math::{Real, Vec3};
 use crate::model::{ClothGrid, Pose};
 use crate::raster::{BitMask, ObservedMask, PrintMap, PrintRenderer, RasterError};
 
-use super::Observations;
+use super::{FrameScorer, Observations};
 
 /// A scene's observed prints, prepared for scoring, and the print maps read off them.
 #[derive(Debug)]
@@ -99,28 +99,42 @@ impl PrintScorer {
         })
     }
 
-    /// The print error of `positions` at `frame`: the weight times the print's XOR per
-    /// observed print pixel, summed over the fit cameras.
-    pub(super) fn error(&mut self, frame: u32, positions: &[Vec3]) -> Result<Real, RasterError> {
+    /// The fit cameras' silhouette error and the print error (the weight times the print's
+    /// XOR per observed print pixel, summed over the fit cameras) of `positions` at `frame`.
+    /// A camera's silhouette is the print's own coverage, which is the silhouette
+    /// rasteriser's to the pixel, so each view is rasterised once; a camera with no print at
+    /// `frame` is rendered by `silhouettes`.
+    pub(super) fn errors(
+        &mut self,
+        frame: u32,
+        positions: &[Vec3],
+        silhouettes: &mut FrameScorer,
+    ) -> Result<(Real, Real), RasterError> {
         let obs = Arc::clone(&self.observations);
         let Some(prints) = obs.prints.as_ref() else {
-            return Ok(0.0);
+            return Ok((silhouettes.fit_error(frame, positions)?, 0.0));
         };
         let map = Arc::clone(
             self.map
                 .get_or_insert_with(|| obs.read_print_map(prints, &self.grid, &self.pose)),
         );
-        let mut sum = 0.0;
+        let (mut silhouette_sum, mut print_sum) = (0.0, 0.0);
         for c in obs.fit_cameras() {
-            let Some(observed) = prints.masks[c].get(frame as usize) else {
+            let Some(observed_print) = prints.masks[c].get(frame as usize) else {
+                silhouette_sum += silhouettes
+                    .score_camera(c, frame, positions)?
+                    .normalised_xor;
                 continue;
             };
             let (simulated, bbox) =
                 self.renderer
                     .render(&obs.cameras[c], positions, &self.uvs, &self.triangles, &map);
-            let score = observed.score(simulated, &bbox)?;
-            sum += score.normalised_xor(observed.area());
+            let score = observed_print.score(simulated, &bbox)?;
+            print_sum += score.normalised_xor(observed_print.area());
+            let observed = obs.observed(c, frame);
+            let silhouette = observed.score(self.renderer.coverage(), &bbox)?;
+            silhouette_sum += silhouette.normalised_xor(observed.area());
         }
-        Ok(prints.weight * sum)
+        Ok((silhouette_sum, prints.weight * print_sum))
     }
 }

@@ -126,6 +126,13 @@ impl PrintRenderer {
         }
         (&self.print, self.surface.bbox)
     }
+
+    /// The pixels the last call's mesh covers: its silhouette, as
+    /// [`SilhouetteRenderer`](super::SilhouetteRenderer) renders it for the same mesh and
+    /// camera.
+    pub fn coverage(&self) -> &BitMask {
+        &self.surface.coverage
+    }
 }
 
 #[cfg(test)]
@@ -263,5 +270,52 @@ mod tests {
             score.xor,
             print.count_ones()
         );
+    }
+
+    /// The coverage a print render leaves is the silhouette of the same mesh, pixel for
+    /// pixel, on folded and crumpled cloths partly out of the image, from one call to the
+    /// next: the fit error reads each view's silhouette off it.
+    #[test]
+    fn the_print_covers_exactly_the_silhouette() {
+        let cam = overhead_camera();
+        let cloth = flat();
+        let map = bands();
+        let (mut prints, mut silhouettes) = (PrintRenderer::new(), SilhouetteRenderer::new());
+        for step in 0..40 {
+            let t = Real::from(step) * 0.29;
+            let shift = Vec3::new(0.45 * libm::sin(t), 0.0, 0.35 * libm::cos(1.3 * t));
+            let crumpled: Vec<Vec3> = cloth
+                .positions
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let i = i as Real;
+                    // Folded over along x for half the steps, lifted in waves throughout.
+                    let x = if step % 2 == 0 && p.x > 0.1 {
+                        0.2 - p.x
+                    } else {
+                        p.x
+                    };
+                    let lift = 0.15 * libm::sin(3.0 * p.x + t) * libm::cos(2.0 * p.z - t);
+                    Vec3::new(x, lift.abs() + 0.01 * libm::sin(i), p.z) + shift
+                })
+                .collect();
+            let (silhouette, silhouette_box) =
+                silhouettes.render(&cam, &crumpled, &cloth.triangles);
+            let (_, print_box) = prints.render(&cam, &crumpled, &cloth.uvs, &cloth.triangles, &map);
+            assert_eq!(print_box, silhouette_box, "step {step}");
+            assert!(
+                silhouette.count_ones() > 0,
+                "step {step}: the cloth is seen"
+            );
+            assert_eq!(
+                MaskScore::within(prints.coverage(), silhouette, &silhouette_box)
+                    .unwrap()
+                    .xor,
+                0,
+                "step {step}"
+            );
+            assert_eq!(prints.coverage().count_ones(), silhouette.count_ones());
+        }
     }
 }
