@@ -33,6 +33,12 @@ fn folded_cloth(grid: &ClothGrid, phase: Real) -> Vec<Vec3> {
     positions
 }
 
+/// The silhouette of `positions` as `cam` sees it, as an observation.
+fn observed_silhouette(cam: &Camera, positions: &[Vec3], triangles: &[[u32; 3]]) -> ObservedMask {
+    let mut renderer = SilhouetteRenderer::new();
+    ObservedMask::new(renderer.render(cam, positions, triangles).0.clone())
+}
+
 fn camera() -> Camera {
     let k = Mat3::new(600.0, 0.0, 319.5, 0.0, 600.0, 239.5, 0.0, 0.0, 1.0);
     let dist = [-0.12, 0.03, 0.0005, -0.0003, 0.0];
@@ -54,11 +60,7 @@ fn bench_raster(c: &mut Criterion) {
     let triangles = grid.triangles();
     let cam = camera();
     let simulated = folded_cloth(&grid, 0.0);
-    let observed = {
-        let mut r = SilhouetteRenderer::new();
-        let (mask, _) = r.render(&cam, &folded_cloth(&grid, 0.15), &triangles);
-        ObservedMask::new(mask.clone())
-    };
+    let observed = observed_silhouette(&cam, &folded_cloth(&grid, 0.15), &triangles);
     let mut renderer = SilhouetteRenderer::new();
     let (mask, bbox) = renderer.render(&cam, &simulated, &triangles);
     let score = observed.score(mask, &bbox).expect("same size");
@@ -179,32 +181,15 @@ fn bench_print(c: &mut Criterion) {
     );
     assert!(observed.area() > 5_000, "print unexpectedly small");
 
-    let mut group = c.benchmark_group("print_per_view");
-    group.bench_function("render_and_score_640x480_20x20", |b| {
-        b.iter(|| {
-            let (mask, bbox) = renderer.render(
-                &cam,
-                black_box(&simulated),
-                black_box(&uvs),
-                black_box(&triangles),
-                black_box(&map),
-            );
-            let s = observed.score(mask, &bbox).expect("same size");
-            assert_eq!(s, expected);
-            black_box(s.normalised_xor(observed.area()))
-        })
-    });
     // A trial that scores the print scores the silhouette too: read off the print's coverage,
     // or rendered again by the silhouette rasteriser, as until 2026-12-25.
-    let observed_silhouette = {
-        let mut r = SilhouetteRenderer::new();
-        let (mask, _) = r.render(&cam, &folded_cloth(&grid, 0.0), &triangles);
-        ObservedMask::new(mask.clone())
-    };
+    let observed_silhouette = observed_silhouette(&cam, &folded_cloth(&grid, 0.0), &triangles);
     let mut silhouettes = SilhouetteRenderer::new();
-    let (mask, bbox) = silhouettes.render(&cam, &simulated, &triangles);
-    let expected_silhouette = observed_silhouette.score(mask, &bbox).expect("same size");
-    let mut both = |b: &mut criterion::Bencher, rasterise_again: bool| {
+    let expected_silhouette = {
+        let (mask, bbox) = silhouettes.render(&cam, &simulated, &triangles);
+        observed_silhouette.score(mask, &bbox).expect("same size")
+    };
+    let mut scored = |b: &mut criterion::Bencher, silhouette: Silhouette| {
         b.iter(|| {
             let (mask, bbox) = renderer.render(
                 &cam,
@@ -214,20 +199,39 @@ fn bench_print(c: &mut Criterion) {
                 black_box(&map),
             );
             let print = observed.score(mask, &bbox).expect("same size");
-            let silhouette = if rasterise_again {
-                let (mask, bbox) = silhouettes.render(&cam, black_box(&simulated), &triangles);
-                observed_silhouette.score(mask, &bbox)
-            } else {
-                observed_silhouette.score(renderer.coverage(), &bbox)
+            assert_eq!(print, expected);
+            let silhouette = match silhouette {
+                Silhouette::None => return black_box(print.normalised_xor(observed.area())),
+                Silhouette::FromCoverage => observed_silhouette.score(renderer.coverage(), &bbox),
+                Silhouette::RasterisedAgain => {
+                    let (mask, bbox) = silhouettes.render(&cam, black_box(&simulated), &triangles);
+                    observed_silhouette.score(mask, &bbox)
+                }
             }
             .expect("same size");
-            assert_eq!((print, silhouette), (expected, expected_silhouette));
-            black_box((print, silhouette))
+            assert_eq!(silhouette, expected_silhouette);
+            black_box(silhouette.normalised_xor(observed_silhouette.area()))
         })
     };
-    group.bench_function("with_silhouette_from_coverage", |b| both(b, false));
-    group.bench_function("with_silhouette_rasterised_again", |b| both(b, true));
+    let mut group = c.benchmark_group("print_per_view");
+    group.bench_function("render_and_score_640x480_20x20", |b| {
+        scored(b, Silhouette::None)
+    });
+    group.bench_function("with_silhouette_from_coverage", |b| {
+        scored(b, Silhouette::FromCoverage)
+    });
+    group.bench_function("with_silhouette_rasterised_again", |b| {
+        scored(b, Silhouette::RasterisedAgain)
+    });
     group.finish();
+}
+
+/// What a print benchmark scores besides the print.
+#[derive(Clone, Copy)]
+enum Silhouette {
+    None,
+    FromCoverage,
+    RasterisedAgain,
 }
 
 criterion_group!(benches, bench_raster, bench_textured, bench_print);
