@@ -131,9 +131,9 @@ impl PrintScorer {
                     .render(&obs.cameras[c], positions, &self.uvs, &self.triangles, &map);
             let score = observed_print.score(simulated, &bbox)?;
             print_sum += score.normalised_xor(observed_print.area());
-            let observed = obs.observed(c, frame);
-            let silhouette = observed.score(self.renderer.coverage(), &bbox)?;
-            silhouette_sum += silhouette.normalised_xor(observed.area());
+            silhouette_sum += obs
+                .score_silhouette(c, frame, self.renderer.coverage(), &bbox)?
+                .normalised_xor;
         }
         Ok((silhouette_sum, prints.weight * print_sum))
     }

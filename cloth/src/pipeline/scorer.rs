@@ -4,7 +4,7 @@ use crate::camera::Camera;
 use crate::dynamics::{Attractor, Simulator};
 use crate::math::{Real, Vec3};
 use crate::model::ClothGrid;
-use crate::raster::{BitMask, MaskScore, ObservedMask, RasterError, SilhouetteRenderer};
+use crate::raster::{BitMask, MaskScore, ObservedMask, PixelBox, RasterError, SilhouetteRenderer};
 use crate::scene::{CameraUse, SceneData, SilhouettePull};
 
 use super::print_scorer::ObservedPrints;
@@ -133,6 +133,24 @@ impl Observations {
     pub fn observed(&self, camera: usize, frame: u32) -> &ObservedMask {
         &self.masks[camera][frame as usize]
     }
+
+    /// Scores a rendered silhouette (`mask`, its set pixels within `bbox`) against the one
+    /// `camera` observed at `frame`.
+    pub fn score_silhouette(
+        &self,
+        camera: usize,
+        frame: u32,
+        mask: &BitMask,
+        bbox: &PixelBox,
+    ) -> Result<CameraFrameScore, RasterError> {
+        let observed = self.observed(camera, frame);
+        let score = observed.score(mask, bbox)?;
+        Ok(CameraFrameScore {
+            score,
+            normalised_xor: score.normalised_xor(observed.area()),
+            usage: self.usage[camera],
+        })
+    }
 }
 
 /// Scores simulated cloth against a scene's observed silhouettes: renders the mesh through each
@@ -227,16 +245,10 @@ impl FrameScorer {
         positions: &[Vec3],
     ) -> Result<CameraFrameScore, RasterError> {
         let obs = &self.observations;
-        let observed = obs.observed(camera, frame);
         let (mask, bbox) = self
             .renderer
             .render(&obs.cameras[camera], positions, &self.triangles);
-        let score = observed.score(mask, &bbox)?;
-        Ok(CameraFrameScore {
-            score,
-            normalised_xor: score.normalised_xor(observed.area()),
-            usage: obs.usage[camera],
-        })
+        obs.score_silhouette(camera, frame, mask, &bbox)
     }
 
     /// Renders `positions` through camera `camera` into a fresh full mask.
