@@ -143,7 +143,11 @@ impl Observations {
         mask: &BitMask,
         bbox: &PixelBox,
     ) -> Result<CameraFrameScore, RasterError> {
-        let observed = self.observed(camera, frame);
+        let observed = self
+            .masks
+            .get(camera)
+            .and_then(|masks| masks.get(frame as usize))
+            .ok_or(RasterError::NoObservation { camera, frame })?;
         let score = observed.score(mask, bbox)?;
         Ok(CameraFrameScore {
             score,

@@ -11,4 +11,12 @@ pub enum RasterError {
         /// Simulated mask `(width, height)`.
         simulated: (u32, u32),
     },
+    /// A silhouette was scored at a frame or camera the observations do not have.
+    #[error("camera {camera} has no observed silhouette at frame {frame}")]
+    NoObservation {
+        /// The camera's index in the scene.
+        camera: usize,
+        /// The frame asked for.
+        frame: u32,
+    },
 }

@@ -414,4 +414,28 @@ mod tests {
             assert_eq!((value.error, &value.reached), (kept.error, &kept.reached));
         }
     }
+
+    /// A step, or its look-ahead, past the scene's last frame is an error that names the
+    /// frame, not a panic.
+    #[test]
+    fn a_step_past_the_last_frame_is_an_error() {
+        let data = super::super::small_lift_corner(3);
+        let observations = Arc::new(Observations::new(&data));
+        let pose = Pose::default();
+        let steps = LocalSteps::new(&data.scene, &data.scene.fabric, &pose, &observations);
+        let start = StartState::new(ClothState::at_rest(data.scene.grid.flat_positions(&pose)));
+        let up = Vec3::new(0.0, 0.05, 0.0);
+        for (frame, lookahead) in [(3, None), (2, Some(vec![up * 2.0]))] {
+            let step = FrameStep {
+                frame,
+                start: Arc::clone(&start),
+                targets: vec![up],
+                lookahead,
+                lookahead_bound: None,
+                keep_state: false,
+            };
+            let err = futures::executor::block_on(steps.step(step)).expect_err("past the end");
+            assert!(err.contains("at frame 3"), "{err}");
+        }
+    }
 }
