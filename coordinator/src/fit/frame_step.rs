@@ -389,15 +389,21 @@ mod tests {
         );
     }
 
-    /// A step run here returns the state it reaches whether or not it asks for it, with or
-    /// without a look-ahead after it.
-    #[test]
-    fn a_step_run_here_returns_its_state_asked_or_not() {
+    /// Steps run here on a 3-frame scene, and the resting cloth they start from.
+    fn three_frame_steps() -> (LocalSteps, Arc<StartState>) {
         let data = super::super::small_lift_corner(3);
         let observations = Arc::new(Observations::new(&data));
         let pose = Pose::default();
         let steps = LocalSteps::new(&data.scene, &data.scene.fabric, &pose, &observations);
-        let start = StartState::new(ClothState::at_rest(data.scene.grid.flat_positions(&pose)));
+        let start = ClothState::at_rest(data.scene.grid.flat_positions(&pose));
+        (steps, StartState::new(start))
+    }
+
+    /// A step run here returns the state it reaches whether or not it asks for it, with or
+    /// without a look-ahead after it.
+    #[test]
+    fn a_step_run_here_returns_its_state_asked_or_not() {
+        let (steps, start) = three_frame_steps();
         let step = |keep_state, lookahead| FrameStep {
             frame: 1,
             start: Arc::clone(&start),
@@ -419,11 +425,7 @@ mod tests {
     /// frame, not a panic.
     #[test]
     fn a_step_past_the_last_frame_is_an_error() {
-        let data = super::super::small_lift_corner(3);
-        let observations = Arc::new(Observations::new(&data));
-        let pose = Pose::default();
-        let steps = LocalSteps::new(&data.scene, &data.scene.fabric, &pose, &observations);
-        let start = StartState::new(ClothState::at_rest(data.scene.grid.flat_positions(&pose)));
+        let (steps, start) = three_frame_steps();
         let up = Vec3::new(0.0, 0.05, 0.0);
         for (frame, lookahead) in [(3, None), (2, Some(vec![up * 2.0]))] {
             let step = FrameStep {
