@@ -38,7 +38,7 @@ pub fn write_run(out: &Path, data: &SceneData, run: &RunFrames) -> Result<RunRes
         let mut cameras = BTreeMap::new();
         for (c, (camera, s)) in scene.cameras.iter().zip(&scores).enumerate() {
             let simulated = scorer.render(c, positions);
-            let observed = scorer.observations().observed(c, frame).mask();
+            let observed = scorer.observations().observed(c, frame)?.mask();
             write_overlay(
                 &overlay_path(out, &camera.name, frame),
                 observed,

@@ -129,9 +129,13 @@ impl Observations {
         self.cameras.len()
     }
 
-    /// The observed silhouette of `camera` at `frame`.
-    pub fn observed(&self, camera: usize, frame: u32) -> &ObservedMask {
-        &self.masks[camera][frame as usize]
+    /// The observed silhouette of `camera` at `frame`, or an error when the observations
+    /// have no such camera or frame.
+    pub fn observed(&self, camera: usize, frame: u32) -> Result<&ObservedMask, RasterError> {
+        self.masks
+            .get(camera)
+            .and_then(|masks| masks.get(frame as usize))
+            .ok_or(RasterError::NoObservation { camera, frame })
     }
 
     /// Scores a rendered silhouette (`mask`, its set pixels within `bbox`) against the one
@@ -143,11 +147,7 @@ impl Observations {
         mask: &BitMask,
         bbox: &PixelBox,
     ) -> Result<CameraFrameScore, RasterError> {
-        let observed = self
-            .masks
-            .get(camera)
-            .and_then(|masks| masks.get(frame as usize))
-            .ok_or(RasterError::NoObservation { camera, frame })?;
+        let observed = self.observed(camera, frame)?;
         let score = observed.score(mask, bbox)?;
         Ok(CameraFrameScore {
             score,

@@ -208,7 +208,7 @@ fn ground_centroid(scene: &Scene, observations: &Observations) -> Option<Vec3> {
         .enumerate()
         .filter(|(_, c)| c.usage == CameraUse::Fit)
         .filter_map(|(i, c)| {
-            let (u, v) = centroid(observations.observed(i, 0).mask())?;
+            let (u, v) = centroid(observations.observed(i, 0).ok()?.mask())?;
             let cam = &c.camera;
             let k_inv = cam.k().try_inverse()?;
             let dir = cam.r().transpose() * (k_inv * Vec3::new(u, v, 1.0));
